@@ -1,0 +1,88 @@
+"""Typed configuration of the SpotMicro environment: every choice the paper leaves open, with its
+reason, identical for the three algorithms.
+
+Where the paper is silent:
+- control rate 50 Hz: the servos take a PWM frame every 20 ms, so the real robot cannot command
+  them faster;
+- physics 1 kHz, 20 substeps per control step (see PhysicsConfig);
+- horizon 500 control steps (10 s), the same for ARS, SAC and PPO (Table 1's ARS episode length
+  of 5000 would leave ARS with fewer than seven updates in the 4 M-step budget);
+- reward weights: below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from spotbench.gait.bezier import GaitConfig
+from spotbench.sim.randomization import RandomizationConfig
+from spotbench.sim.sensors import NoiseConfig
+from spotbench.sim.terrain import TerrainConfig
+from spotbench.sim.world import PhysicsConfig
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of eq. 5 (per control step).
+
+    forward 2.0 makes a good 0.25 m/s walk worth ~0.5 per step. The penalties are sized against
+    what the open-loop trot produces (measured by `spotbench walk`): posture ~0.05 rad -> 0.05,
+    smoothness Sum qdd^2 ~ 4e4 rad^2/s^4 -> 0.04, slip ~0.1 m/s -> 0.05; none outweighs the
+    forward term for that gait. energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per
+    step. The fall penalty equals ~40 steps of good walking: large enough that falling never pays.
+    """
+
+    forward: float = 2.0
+    posture: float = 1.0
+    smoothness: float = 1e-6
+    energy: float = 0.01
+    slip: float = 0.5
+    fall: float = 20.0
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """A fall: roll or pitch past max_tilt, the body centre closer than min_height to the ground
+    under it, or the body box touching the ground. A joint more than joint_margin past a limit
+    also ends the episode."""
+
+    max_tilt: float = 0.7
+    min_height: float = 0.09
+    joint_margin: float = 0.05
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the task. `scenario()` builds the paper's four."""
+
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    contact_sensing: bool = True
+    randomize: bool = True
+    joint_observations: bool = False
+    """Deviation from Table 1, off by default: append 12 joint angles and 12 joint speeds (as read
+    by servos with position feedback) to the paper's 16 values."""
+    control_dt: float = 0.02
+    horizon: int = 500
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+
+    def __post_init__(self) -> None:
+        ratio = self.control_dt / self.physics.dt
+        if self.control_dt <= 0 or abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_dt={self.control_dt} must be a positive multiple of physics dt={self.physics.dt}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_dt / self.physics.dt))
+
+
+def scenario(terrain: str = "flat", contact_sensing: bool = True, randomize: bool = True, **overrides) -> EnvConfig:
+    """One of the paper's scenarios (flat or rough terrain, with or without contact sensing)."""
+    return EnvConfig(terrain=TerrainConfig(kind=terrain), contact_sensing=contact_sensing, randomize=randomize, **overrides)

@@ -1,0 +1,109 @@
+"""Bezier gait-phase generator (paper section 3.3, eq. 1): a trot whose timing, foot clearance and
+per-leg foot placement the policy modulates.
+
+Each leg has a cyclic phase phi in [0, 1), offset by the trot pattern (FL 0, FR 0.5, BL 0.5,
+BR 0). For phi below the swing fraction the foot follows the cubic Bezier of eq. 1 from lift-off
+(rear of the stride) to touch-down (front); otherwise it sweeps back along the ground, which pushes
+the body forward. Positions are offsets from the leg's neutral foot position in its hip frame.
+
+The 14 action values, each in [-1, 1] and two-sided (prior art could only lower the clearance):
+  [0]      step timing: phase rate x (1 + timing_range * a), i.e. the gait period shortens or
+           lengthens by up to 25 %
+  [1]      foot clearance: swing height x (1 + clearance_range * a), 2 to 6 cm by default
+  [2:14]   a 3-D residual per leg (FL, FR, BL, BR; x y z each, body axes), scaled by
+           residual_range. Eq. 1 adds Delta p_{i,k} to the leg's control points; with one 3-D value
+           per leg, shared by its four control points, the Bernstein weights summing to one make
+           that a shift of the whole swing curve. The same shift is applied to the stance sweep, so
+           the foot path stays continuous: the residual is a foot-placement offset.
+With a zero action the generator is the nominal open-loop trot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spotbench.robot import spec
+
+NUM_LEGS = len(spec.LEG_NAMES)
+ACTION_DIM = 2 + 3 * NUM_LEGS
+"""The paper's 14 action values: timing, clearance and a 3-D residual per leg."""
+TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])
+"""Phase offsets of FL, FR, BL, BR: diagonal pairs move together."""
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Nominal trot of the real SpotMicro. 0.5 s period (2 Hz steps, which DS3218 servos follow
+    with margin: the swing's peak joint speed stays under half the no-load speed), 8 cm stride
+    (0.32 m/s if nothing slipped), 4 cm clearance over a 30 cm-long robot."""
+
+    period: float = 0.5
+    stride: float = 0.08
+    clearance: float = 0.04
+    swing_fraction: float = 0.5
+    timing_range: float = 0.25
+    clearance_range: float = 0.5
+    residual_range: tuple[float, float, float] = (0.03, 0.02, 0.03)
+
+    def __post_init__(self) -> None:
+        if not (self.period > 0 and self.stride >= 0 and self.clearance >= 0 and 0 < self.swing_fraction < 1):
+            raise ValueError(f"gait needs period > 0, stride >= 0, clearance >= 0, 0 < swing_fraction < 1, got {self}")
+        if not (0 <= self.timing_range < 1 and 0 <= self.clearance_range <= 1):
+            raise ValueError("timing_range must be in [0, 1) and clearance_range in [0, 1]")
+
+
+def cubic_bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Eq. 1: sum_k C(3,k) (1-s)^(3-k) s^k P_k, for control points (..., 4, 3) and s (...)."""
+    s = s[..., None]
+    t = 1.0 - s
+    return t**3 * points[..., 0, :] + 3 * t**2 * s * points[..., 1, :] + 3 * t * s**2 * points[..., 2, :] + s**3 * points[..., 3, :]
+
+
+class BezierGait:
+    """Phase clock and foot-trajectory generator for the four legs."""
+
+    def __init__(self, config: GaitConfig = GaitConfig()) -> None:
+        self.config = config
+        self.phase = 0.0
+        self._neutral = np.stack([spec.stand_foot_position(leg) for leg in range(NUM_LEGS)])
+        self._residual_scale = np.array(config.residual_range)
+
+    def reset(self) -> None:
+        self.phase = 0.0
+
+    @property
+    def leg_phases(self) -> np.ndarray:
+        """Phase of each leg in [0, 1)."""
+        return (self.phase + TROT_OFFSETS) % 1.0
+
+    def swing_points(self, clearance: float) -> np.ndarray:
+        """Nominal control points (4, 3) of the swing, relative to the neutral foot: lift straight
+        up from the rear of the stride and come straight down at its front. The two inner points
+        sit at 4/3 of the clearance so that the curve's apex is exactly `clearance`."""
+        half = 0.5 * self.config.stride
+        lift = 4.0 / 3.0 * clearance
+        return np.array([[-half, 0.0, 0.0], [-half, 0.0, lift], [half, 0.0, lift], [half, 0.0, 0.0]])
+
+    def foot_targets(self, action: np.ndarray) -> np.ndarray:
+        """Foot targets (4, 3) in the hip frames at the current phase for `action`."""
+        cfg = self.config
+        phases = self.leg_phases
+        clearance = cfg.clearance * (1.0 + cfg.clearance_range * float(action[1]))
+        points = self.swing_points(clearance)
+        in_swing = phases < cfg.swing_fraction
+        swing_s = np.clip(phases / cfg.swing_fraction, 0.0, 1.0)
+        stance_s = np.clip((phases - cfg.swing_fraction) / (1.0 - cfg.swing_fraction), 0.0, 1.0)
+        swing = cubic_bezier(np.broadcast_to(points, (NUM_LEGS, 4, 3)), swing_s)
+        half = 0.5 * cfg.stride
+        stance = np.zeros((NUM_LEGS, 3))
+        stance[:, 0] = half - cfg.stride * stance_s
+        offsets = np.where(in_swing[:, None], swing, stance)
+        residual = np.asarray(action[2:], dtype=float).reshape(NUM_LEGS, 3) * self._residual_scale
+        return self._neutral + offsets + residual
+
+    def advance(self, dt: float, action: np.ndarray) -> None:
+        """Move the phase clock on by dt at the rate that the timing action sets."""
+        rate = (1.0 + self.config.timing_range * float(action[0])) / self.config.period
+        self.phase = (self.phase + rate * dt) % 1.0

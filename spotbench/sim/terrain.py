@@ -1,0 +1,100 @@
+"""Ground models: a flat plane, and a rough height field whose heights are drawn anew at every
+reset from the environment's generator.
+
+The rough ground's shape is created once and its heights replaced in place at each reset
+(PyBullet's `replaceHeightfieldIndex`), so hundreds of resets never grow memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+GROUND_FRICTION = 1.0
+"""The ground's lateral friction. PyBullet multiplies the two bodies' coefficients, so with 1.0 the
+foot's (randomised) coefficient is the contact's coefficient."""
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    """What ground to build.
+
+    Rough defaults: heights uniform in [0, 3 cm] on a 6 cm grid. Neighbouring vertices differ by up
+    to 3 cm, close to the gait's 4 cm foot clearance: hard, yet the open-loop gait still makes
+    progress over it (its rough-terrain baseline is measured in the README).
+    """
+
+    kind: str = "flat"
+    amplitude: float = 0.03
+    cell_size: float = 0.06
+    length: float = 10.0
+    """Along x (m); the robot starts 2 m from the rear edge, so 8 m of ground lie ahead."""
+    width: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("flat", "rough"):
+            raise ValueError(f"terrain must be 'flat' or 'rough', got {self.kind!r}")
+        if not (self.amplitude >= 0.0 and self.cell_size > 0.0 and self.length > 0.0 and self.width > 0.0):
+            raise ValueError(f"rough terrain needs amplitude >= 0 and positive sizes, got {self}")
+
+
+class Terrain:
+    """The ground body in one PyBullet client."""
+
+    START_X = -2.0
+    """x of the rough field's rear edge relative to the robot's start at the origin."""
+
+    def __init__(self, client: int, config: TerrainConfig) -> None:
+        self.client = client
+        self.config = config
+        self._rows = max(2, int(round(config.length / config.cell_size)) + 1)
+        self._cols = max(2, int(round(config.width / config.cell_size)) + 1)
+        self._shape = -1
+        self.heights = np.zeros((self._cols, self._rows))
+        if config.kind == "flat":
+            shape = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
+            self.body = pb.createMultiBody(0, shape, physicsClientId=client)
+        else:
+            self._shape = self._height_field(self.heights, replace=-1)
+            self.body = pb.createMultiBody(0, self._shape, physicsClientId=client)
+            self._place()
+        pb.changeDynamics(self.body, -1, lateralFriction=GROUND_FRICTION, physicsClientId=client)
+
+    def _height_field(self, heights: np.ndarray, replace: int) -> int:
+        cell = self.config.cell_size
+        return pb.createCollisionShape(
+            pb.GEOM_HEIGHTFIELD,
+            meshScale=[cell, cell, 1.0],
+            heightfieldData=heights.reshape(-1).tolist(),
+            numHeightfieldRows=self._rows,
+            numHeightfieldColumns=self._cols,
+            replaceHeightfieldIndex=replace,
+            physicsClientId=self.client,
+        )
+
+    def _place(self) -> None:
+        # PyBullet centres a height field on its origin, vertically at the middle of its range;
+        # place it so that stored heights are world heights and its rear edge is at START_X.
+        centre_z = 0.5 * (float(self.heights.max()) + float(self.heights.min()))
+        centre_x = self.START_X + 0.5 * (self._rows - 1) * self.config.cell_size
+        pb.resetBasePositionAndOrientation(self.body, [centre_x, 0.0, centre_z], [0, 0, 0, 1], physicsClientId=self.client)
+
+    def regenerate(self, rng: np.random.Generator) -> None:
+        """New random heights (rough ground only; a flat ground stays flat)."""
+        if self.config.kind == "flat":
+            return
+        self.heights = rng.uniform(0.0, self.config.amplitude, size=(self._cols, self._rows))
+        self._height_field(self.heights, replace=self._shape)
+        self._place()
+
+    def height_at(self, x: float, y: float) -> float:
+        """Ground height under (x, y): the highest grid vertex of the surrounding cell, a safe
+        bound for spawning and for fall detection."""
+        if self.config.kind == "flat":
+            return 0.0
+        cell = self.config.cell_size
+        i = int(np.clip((x - self.START_X) / cell, 0, self._rows - 2))
+        j = int(np.clip(y / cell + 0.5 * (self._cols - 1), 0, self._cols - 2))
+        return float(self.heights[j : j + 2, i : i + 2].max())
