@@ -63,7 +63,7 @@ BODY_MASS_BUDGET: dict[str, float] = {
     "4 abduction servos": 4 * SERVO_MASS,
     "Raspberry Pi 4 (46 g) with SD card and heatsink": 0.060,
     "2S 2200 mAh LiPo": 0.130,
-    "PCA9685 servo driver, buck converter, IMU": 0.060,
+    "PCA9685 PWM driver, buck converter, IMU": 0.060,
     "wiring, screws, bearings": 0.120,
 }
 SHOULDER_MASS_BUDGET: dict[str, float] = {"upper-leg servo": SERVO_MASS, "bracket and bearing": 0.050}

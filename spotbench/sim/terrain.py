@@ -57,6 +57,7 @@ class Terrain:
             shape = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
             self.body = pb.createMultiBody(0, shape, physicsClientId=client)
         else:
+            self._pin_range(self.heights)
             self._shape = self._height_field(self.heights, replace=-1)
             self.body = pb.createMultiBody(0, self._shape, physicsClientId=client)
             self._place()
@@ -74,10 +75,16 @@ class Terrain:
             physicsClientId=self.client,
         )
 
+    def _pin_range(self, heights: np.ndarray) -> None:
+        # PyBullet centres a height field vertically at the middle of its height range, and keeps
+        # the range of the first data when heights are replaced. Pinning two far corners to 0 and
+        # to the amplitude keeps that range, hence the vertical offset, the same for every draw.
+        heights[0, 0] = 0.0
+        heights[-1, -1] = self.config.amplitude
+
     def _place(self) -> None:
-        # PyBullet centres a height field on its origin, vertically at the middle of its range;
-        # place it so that stored heights are world heights and its rear edge is at START_X.
-        centre_z = 0.5 * (float(self.heights.max()) + float(self.heights.min()))
+        # Place the field so that stored heights are world heights and its rear edge is at START_X.
+        centre_z = 0.5 * self.config.amplitude
         centre_x = self.START_X + 0.5 * (self._rows - 1) * self.config.cell_size
         pb.resetBasePositionAndOrientation(self.body, [centre_x, 0.0, centre_z], [0, 0, 0, 1], physicsClientId=self.client)
 
@@ -86,6 +93,7 @@ class Terrain:
         if self.config.kind == "flat":
             return
         self.heights = rng.uniform(0.0, self.config.amplitude, size=(self._cols, self._rows))
+        self._pin_range(self.heights)
         self._height_field(self.heights, replace=self._shape)
         self._place()
 

@@ -145,7 +145,10 @@ class World:
         return energy * self.physics.dt
 
     def close(self) -> None:
-        try:
-            pb.disconnect(physicsClientId=self.client)
-        except pb.error:
-            pass
+        """Disconnect through the BulletClient, which marks itself closed: a bare disconnect would
+        let its destructor later disconnect whichever new world reused the client id."""
+        if self.bullet._client >= 0:
+            try:
+                self.bullet.disconnect()
+            except pb.error:
+                pass
