@@ -40,19 +40,19 @@ joint_angles = st.tuples(
 @settings(max_examples=300, deadline=None)
 @given(angles=joint_angles, leg=st.integers(0, 3))
 def test_fk_of_ik_is_identity_on_reachable_workspace(angles, leg):
-    side = np.array(spec.leg_side(leg))
-    foot = kinematics.leg_fk(np.array(angles), side)
-    back = kinematics.leg_fk(kinematics.leg_ik(foot, side), side)
+    side = spec.leg_side(leg)
+    foot = kinematics.leg_fk(np.array(angles), np.array(side))
+    back = kinematics.leg_fk(np.array(kinematics.leg_ik(foot, side)), np.array(side))
     np.testing.assert_allclose(back, foot, atol=1e-9)
 
 
 @settings(max_examples=300, deadline=None)
 @given(point=st.tuples(*[st.floats(-1.0, 1.0)] * 3), leg=st.integers(0, 3))
 def test_unreachable_targets_are_clamped_never_nan(point, leg):
-    side = np.array(spec.leg_side(leg))
-    angles = kinematics.leg_ik(np.array(point), side)
+    side = spec.leg_side(leg)
+    angles = np.array(kinematics.leg_ik(point, side))
     assert np.all(np.isfinite(angles))
-    reached = kinematics.leg_fk(angles, side)
+    reached = kinematics.leg_fk(angles, np.array(side))
     # The reached point lies in the workspace: its leg-plane reach is within the annulus.
     depth2 = reached[1] ** 2 + reached[2] ** 2 - spec.SHOULDER_OFFSET**2
     reach = np.sqrt(reached[0] ** 2 + max(depth2, 0.0))
@@ -60,9 +60,9 @@ def test_unreachable_targets_are_clamped_never_nan(point, leg):
 
 
 def test_far_target_lands_on_workspace_boundary_in_its_direction():
-    target = np.array([[0.0, spec.SHOULDER_OFFSET, -1.0]])
-    reached = kinematics.leg_fk(kinematics.leg_ik(target, np.array([1.0])), np.array([1.0]))
-    np.testing.assert_allclose(reached, [[0.0, spec.SHOULDER_OFFSET, -kinematics.REACH_MAX]], atol=1e-9)
+    angles = np.array(kinematics.leg_ik([0.0, spec.SHOULDER_OFFSET, -1.0], 1.0))
+    reached = kinematics.leg_fk(angles, np.array(1.0))
+    np.testing.assert_allclose(reached, [0.0, spec.SHOULDER_OFFSET, -kinematics.REACH_MAX], atol=1e-9)
 
 
 def test_stand_pose_is_inside_joint_limits_and_reaches_stand_feet():

@@ -39,7 +39,7 @@ def _step_response(world, voltage: float, damping: float, step: float = 0.5, sec
     stand = kinematics.stand_angles()
     world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), stand)
     pb.createConstraint(world.robot, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0.6], physicsClientId=c)
-    world.servos.set_supply(voltage, damping)
+    world.set_supply(voltage, damping)
     world.step(300)
     target = stand.copy()
     target[HIP] += step
@@ -108,6 +108,7 @@ def test_randomization_lands_in_pybullet_and_follows_the_seed():
                 assert pb.getDynamicsInfo(robot, link, physicsClientId=c)[1] == pytest.approx(mu)
             assert env.world.servos.voltage == draw["battery_voltage"]
             assert env.world.servos.damping == draw["motor_damping"]
+            assert env.world.servos.joint_damping == pytest.approx(env.world.servos.back_emf_damping + draw["motor_damping"])
             assert env.world.servos.stall_torque == pytest.approx(spec.SERVO.stall_torque * draw["battery_voltage"] / spec.SERVO.rated_voltage)
         assert len({d["battery_voltage"] for d in draws}) == 4
         assert len({d["foot_friction"][env.world.foot_links[0]] for d in draws}) == 4

@@ -21,7 +21,7 @@ import pybullet as pb
 from spotbench.envs.config import EnvConfig, scenario
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
-from spotbench.robot.kinematics import leg_ik
+from spotbench.robot.kinematics import legs_ik
 from spotbench.sim import randomization
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
 from spotbench.sim.world import World
@@ -90,7 +90,7 @@ class SpotMicroEnv(gym.Env):
         world.apply_physics(self._draw)
         self.gait.reset()
         self._action = np.zeros(ACTION_DIM)
-        angles = leg_ik(self.gait.foot_targets(self._action)).reshape(-1)
+        angles = legs_ik(self.gait.foot_targets(self._action))
         options = options or {}
         ground = max(world.terrain.height_at(float(x), float(y)) for x, y, _ in spec_feet_xy())
         position = np.asarray(options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float)
@@ -115,15 +115,14 @@ class SpotMicroEnv(gym.Env):
         a = np.clip(a, -1.0, 1.0)
         cfg, world, w = self.config, self.world, self.config.reward
         self.gait.advance(self.dt, a)
-        world.servos.command(leg_ik(self.gait.foot_targets(a)).reshape(-1))
+        world.servos.command(legs_ik(self.gait.foot_targets(a)))
         work = world.step(cfg.substeps)
         self._steps += 1
 
         pos, orn, lin, ang = world.base_state()
         lin_acc = (lin - self._lin_vel) / self.dt
         self._lin_vel = lin
-        obs, (rotation, q, qd, contacts, body_hit) = self._observe(lin_acc, orn, ang)
-        roll, pitch = roll_pitch(rotation)
+        obs, (roll, pitch, q, qd, contacts, body_hit) = self._observe(lin_acc, orn, ang)
         qdd = (qd - self._qd) / self.dt
         self._qd = qd
         feet_v = world.foot_velocities()
@@ -165,12 +164,14 @@ class SpotMicroEnv(gym.Env):
         rotation = world.rotation(orn)
         q, qd = world.joint_state()
         contacts, body_hit = world.ground_contacts()
-        parts = [self.imu.read(rotation, ang, lin_acc, rng), self.gait.leg_phases]
+        imu = self.imu.read(rotation, ang, lin_acc, rng)
+        parts = [imu, self.gait.leg_phases]
         if cfg.contact_sensing:
             parts.append(read_contacts(contacts, cfg.noise.contact_flip, rng))
         if cfg.joint_observations:
             parts += [q, qd]
-        return np.concatenate(parts).astype(np.float32), (rotation, q, qd, contacts, body_hit)
+        roll, pitch = roll_pitch(rotation)
+        return np.concatenate(parts).astype(np.float32), (roll, pitch, q, qd, contacts, body_hit)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -54,11 +54,10 @@ class GaitConfig:
             raise ValueError("timing_range must be in [0, 1) and clearance_range in [0, 1]")
 
 
-def cubic_bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Eq. 1: sum_k C(3,k) (1-s)^(3-k) s^k P_k, for control points (..., 4, 3) and s (...)."""
-    s = s[..., None]
+def cubic_bezier(p0: float, p1: float, p2: float, p3: float, s: float) -> float:
+    """Eq. 1 for one coordinate: sum_k C(3,k) (1-s)^(3-k) s^k P_k."""
     t = 1.0 - s
-    return t**3 * points[..., 0, :] + 3 * t**2 * s * points[..., 1, :] + 3 * t * s**2 * points[..., 2, :] + s**3 * points[..., 3, :]
+    return t * t * t * p0 + 3.0 * t * t * s * p1 + 3.0 * t * s * s * p2 + s * s * s * p3
 
 
 class BezierGait:
@@ -67,8 +66,7 @@ class BezierGait:
     def __init__(self, config: GaitConfig = GaitConfig()) -> None:
         self.config = config
         self.phase = 0.0
-        self._neutral = np.stack([spec.stand_foot_position(leg) for leg in range(NUM_LEGS)])
-        self._residual_scale = np.array(config.residual_range)
+        self._neutral_list = [spec.stand_foot_position(leg).tolist() for leg in range(NUM_LEGS)]
 
     def reset(self) -> None:
         self.phase = 0.0
@@ -87,21 +85,24 @@ class BezierGait:
         return np.array([[-half, 0.0, 0.0], [-half, 0.0, lift], [half, 0.0, lift], [half, 0.0, 0.0]])
 
     def foot_targets(self, action: np.ndarray) -> np.ndarray:
-        """Foot targets (4, 3) in the hip frames at the current phase for `action`."""
+        """Foot targets (4, 3) in the hip frames at the current phase for `action`. Scalar math
+        per leg: it runs every control step, where floats beat numpy on 4x3 arrays."""
         cfg = self.config
-        phases = self.leg_phases
-        clearance = cfg.clearance * (1.0 + cfg.clearance_range * float(action[1]))
-        points = self.swing_points(clearance)
-        in_swing = phases < cfg.swing_fraction
-        swing_s = np.clip(phases / cfg.swing_fraction, 0.0, 1.0)
-        stance_s = np.clip((phases - cfg.swing_fraction) / (1.0 - cfg.swing_fraction), 0.0, 1.0)
-        swing = cubic_bezier(np.broadcast_to(points, (NUM_LEGS, 4, 3)), swing_s)
-        half = 0.5 * cfg.stride
-        stance = np.zeros((NUM_LEGS, 3))
-        stance[:, 0] = half - cfg.stride * stance_s
-        offsets = np.where(in_swing[:, None], swing, stance)
-        residual = np.asarray(action[2:], dtype=float).reshape(NUM_LEGS, 3) * self._residual_scale
-        return self._neutral + offsets + residual
+        a = action.tolist() if isinstance(action, np.ndarray) else list(action)
+        clearance = cfg.clearance * (1.0 + cfg.clearance_range * a[1])
+        (x0, _, z0), (x1, _, z1), (x2, _, z2), (x3, _, z3) = self.swing_points(clearance).tolist()
+        half, swing_fraction = 0.5 * cfg.stride, cfg.swing_fraction
+        rx, ry, rz = cfg.residual_range
+        feet = []
+        for leg, (phase, neutral) in enumerate(zip(self.leg_phases.tolist(), self._neutral_list)):
+            if phase < swing_fraction:
+                s = phase / swing_fraction
+                dx, dz = cubic_bezier(x0, x1, x2, x3, s), cubic_bezier(z0, z1, z2, z3, s)
+            else:
+                dx, dz = half - cfg.stride * (phase - swing_fraction) / (1.0 - swing_fraction), 0.0
+            base = 2 + 3 * leg
+            feet.append([neutral[0] + dx + rx * a[base], neutral[1] + ry * a[base + 1], neutral[2] + dz + rz * a[base + 2]])
+        return np.array(feet)
 
     def advance(self, dt: float, action: np.ndarray) -> None:
         """Move the phase clock on by dt at the rate that the timing action sets."""

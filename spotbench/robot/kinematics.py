@@ -1,4 +1,4 @@
-"""Leg kinematics of the SpotMicro, vectorised over legs.
+"""Leg kinematics of the SpotMicro.
 
 Joint convention (see spec): q0 abduction about the hip-frame x axis, q1 hip pitch and q2 knee
 about the leg-plane y axis. A foot position is the foot sphere's centre in the hip frame.
@@ -13,11 +13,15 @@ residuals can push a target anywhere and the robot still gets a valid command.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 from spotbench.robot import spec
 
 _SIDES = np.array([spec.leg_side(leg) for leg in range(len(spec.LEG_NAMES))])
+_SIDE_LIST = _SIDES.tolist()
 _HIPS = np.stack([spec.hip_position(leg) for leg in range(len(spec.LEG_NAMES))])
 _L1, _L2, _D = spec.UPPER_LEG, spec.LOWER_LEG, spec.SHOULDER_OFFSET
 # Stay this far inside the singular boundaries (fully stretched or folded leg).
@@ -36,34 +40,44 @@ def leg_fk(angles: np.ndarray, sides: np.ndarray = _SIDES) -> np.ndarray:
     return np.stack([xs, c0 * ys - s0 * zs, s0 * ys + c0 * zs], axis=-1)
 
 
-def leg_ik(feet: np.ndarray, sides: np.ndarray = _SIDES) -> np.ndarray:
-    """Joint angles (..., 3) that put the feet (..., 3, hip frames) where asked, or as near as
-    the leg reaches: a target closer to the abduction axis than the shoulder offset, or out of
-    the upper/lower leg's reach, lands on the nearest point of the workspace boundary."""
-    x, y, z = feet[..., 0], feet[..., 1], feet[..., 2]
-    r_yz = np.hypot(y, z)
-    # Degenerate target on the abduction axis: push it straight down.
-    on_axis = r_yz < 1e-12
-    z = np.where(on_axis, -1.0, z)
-    y = np.where(on_axis, 0.0, y)
-    r_yz = np.where(on_axis, 1.0, r_yz)
-    # Leg-plane depth below the hip (>= 0); a target inside the offset circle gets depth 0.
-    depth = np.sqrt(np.maximum(r_yz * r_yz - _D * _D, 0.0))
-    q0 = np.arctan2(z, y) - np.arctan2(-depth, sides * _D)
-    q0 = (q0 + np.pi) % (2.0 * np.pi) - np.pi
+def leg_ik(foot: Sequence[float], side: float) -> tuple[float, float, float]:
+    """Joint angles (q0, q1, q2) that put one foot (x, y, z in its hip frame) where asked, or as
+    near as the leg reaches: a target closer to the abduction axis than the shoulder offset, or
+    out of the upper/lower leg's reach, lands on the nearest point of the workspace boundary.
+
+    Scalar math on purpose: it runs every control step (here and on the robot's Raspberry Pi),
+    where plain floats are several times faster than numpy on 3-vectors."""
+    x, y, z = float(foot[0]), float(foot[1]), float(foot[2])
+    r_yz = math.hypot(y, z)
+    if r_yz < 1e-12:  # on the abduction axis: push the target straight down
+        y, z, r_yz = 0.0, -1.0, 1.0
+    # Depth of the foot below the hip in the leg plane; inside the offset circle it is 0.
+    depth = math.sqrt(max(r_yz * r_yz - _D * _D, 0.0))
+    q0 = _wrap(math.atan2(z, y) - math.atan2(-depth, side * _D))
     # Sagittal plane: (x, -depth), radially clamped into the reachable annulus.
-    reach = np.hypot(x, depth)
-    too_close = reach < 1e-12
-    xs = np.where(too_close, 0.0, x)
-    zs = np.where(too_close, -1.0, -depth)
-    reach = np.where(too_close, 1.0, reach)
-    clamped = np.clip(reach, REACH_MIN, REACH_MAX)
+    reach = math.hypot(x, depth)
+    if reach < 1e-12:
+        xs, zs, reach = 0.0, -1.0, 1.0
+    else:
+        xs, zs = x, -depth
+    clamped = min(max(reach, REACH_MIN), REACH_MAX)
     xs, zs = xs * clamped / reach, zs * clamped / reach
     cos_knee = (clamped * clamped - _L1 * _L1 - _L2 * _L2) / (2.0 * _L1 * _L2)
-    q2 = -np.arccos(np.clip(cos_knee, -1.0, 1.0))
-    q1 = np.arctan2(xs, zs) - np.arctan2(-_L2 * np.sin(q2), -_L1 - _L2 * np.cos(q2))
-    q1 = (q1 + np.pi) % (2.0 * np.pi) - np.pi
-    return np.stack([q0, q1, q2], axis=-1)
+    q2 = -math.acos(min(max(cos_knee, -1.0), 1.0))
+    q1 = _wrap(math.atan2(xs, zs) - math.atan2(-_L2 * math.sin(q2), -_L1 - _L2 * math.cos(q2)))
+    return q0, q1, q2
+
+
+def legs_ik(feet: np.ndarray) -> np.ndarray:
+    """The 12 joint angles (leg-major) for four foot targets (4, 3) in their hip frames."""
+    angles: list[float] = []
+    for foot, side in zip(feet.tolist(), _SIDE_LIST):
+        angles.extend(leg_ik(foot, side))
+    return np.array(angles)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def body_to_hip(feet_body: np.ndarray) -> np.ndarray:
@@ -83,4 +97,4 @@ def stand_feet() -> np.ndarray:
 
 def stand_angles() -> np.ndarray:
     """The 12 joint angles of the stand pose, leg-major (FL q0 q1 q2, FR ..., BL ..., BR ...)."""
-    return leg_ik(stand_feet()).reshape(-1)
+    return legs_ik(stand_feet())

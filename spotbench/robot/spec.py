@@ -133,6 +133,10 @@ class ServoRating:
     """Position error ignored by the servo (rad). DS3218: 3 µs of a 2000 µs/180° pulse ≈ 0.27°."""
     delay: float
     """Transport delay of a command (s): PWM frame decode and the servo's own update."""
+    update_period: float
+    """Period of the servo chip's loop (s): a digital servo refreshes its motor drive at ~300 Hz
+    (an analog one at the 50 Hz frame rate). The duty is held in between; the motor's back-EMF
+    acts continuously (it is physics, not control)."""
 
 
 SERVO = ServoRating(
@@ -144,6 +148,7 @@ SERVO = ServoRating(
     velocity_gain=0.02,
     deadband=0.0047,
     delay=0.010,
+    update_period=0.003,
 )
 
 BATTERY_VOLTAGE_RANGE = (7.0, 8.4)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -36,9 +38,8 @@ class NoiseConfig:
 
 def roll_pitch(rotation: np.ndarray) -> tuple[float, float]:
     """Roll and pitch (ZYX Euler) of a body-to-world rotation matrix."""
-    roll = float(np.arctan2(rotation[2, 1], rotation[2, 2]))
-    pitch = float(np.arcsin(np.clip(-rotation[2, 0], -1.0, 1.0)))
-    return roll, pitch
+    r20, r21, r22 = rotation[2].tolist()
+    return math.atan2(r21, r22), math.asin(min(max(-r20, -1.0), 1.0))
 
 
 class Imu:
@@ -49,6 +50,7 @@ class Imu:
         self.noise = noise
         self.gyro_bias = np.zeros(3)
         self.accel_bias = np.zeros(3)
+        self._scale = np.array([noise.attitude] * 2 + [noise.gyro] * 3 + [noise.accel] * 3)
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw this episode's biases."""
@@ -57,16 +59,14 @@ class Imu:
 
     def read(self, rotation: np.ndarray, angular_velocity: np.ndarray, linear_acceleration: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """[roll, pitch, gyro x y z (rad/s, body frame), accel x y z (m/s^2, body frame)]."""
-        roll, pitch = roll_pitch(rotation)
-        gyro = rotation.T @ angular_velocity
-        accel = rotation.T @ (linear_acceleration - GRAVITY)
         n = self.noise
         white = rng.standard_normal(8)
         out = np.empty(8)
-        out[0] = roll + n.attitude * white[0]
-        out[1] = pitch + n.attitude * white[1]
-        out[2:5] = gyro + self.gyro_bias + n.gyro * white[2:5]
-        out[5:8] = accel + self.accel_bias + n.accel * white[5:8]
+        out[0:2] = roll_pitch(rotation)
+        out[2:5] = rotation.T @ angular_velocity + self.gyro_bias
+        out[5:8] = rotation.T @ (linear_acceleration - GRAVITY) + self.accel_bias
+        white *= self._scale
+        out += white
         return out
 
 

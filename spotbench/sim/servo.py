@@ -1,17 +1,24 @@
-"""Hobby-servo actuator model, evaluated every physics step and applied as joint torque.
+"""Hobby-servo actuator model: the servo chip's position loop, the motor's torque-speed line, a
+deadband, a transport delay and the joint limits, applied as joint torque every physics step.
 
 A position servo is a DC motor behind a gearbox, driven by an H-bridge whose duty cycle comes from
 an internal position loop. Per joint, with e the (delayed) position error and w the joint speed:
 
     e'  = e minus the deadband (errors inside it are ignored)
-    u   = clip(kp*e' - kv*w, -1, 1)                       internal loop, duty in [-1, 1]
-    tau = clip(tau_s(V) * (u - w / w0(V)), -tau_s, tau_s)  motor torque-speed line, current limit
-    tau = tau - b*w                                        viscous friction (randomised)
+    u   = clip(kp*e' - kv*w, -1, 1)                 servo chip, duty in [-1, 1], every update_period
+    tau = tau_s(V) * u  -  (tau_s/w0 + b) * w        motor torque-speed line and viscous friction
+    |tau_s(V) * u - (tau_s/w0) * w| <= tau_s(V)      current limit (checked at each chip update)
 
 tau_s and w0 scale linearly with the supply voltage V (a DC motor's stall torque and no-load speed
-both grow with V), so an emptier battery gives a weaker, slower servo. The command reaches the
-servo after a transport delay. This replaces what prior art did, PyBullet's POSITION_CONTROL with
-a 100 N·m force, which is not a servo at all: it neither lags nor saturates.
+both grow with V), so an emptier battery gives a weaker, slower servo; their ratio, the back-EMF
+damping, does not depend on V. The command reaches the servo after a transport delay.
+
+Split of the work: the duty torque tau_s*u is computed here and held between chip updates; the
+velocity-proportional part, back-EMF plus the randomised viscous friction b, is PyBullet's joint
+damping, applied inside every physics step. That keeps the stiff back-EMF term (tau_s/w0 on the
+light lower leg is a 1.6 ms time constant) in the integrator, and the Python work per physics
+step small. This replaces what prior art did, PyBullet's POSITION_CONTROL with a 100 N·m force,
+which neither lags nor saturates.
 """
 
 from __future__ import annotations
@@ -25,19 +32,47 @@ from spotbench.robot.spec import ServoRating
 
 
 class ServoBank:
-    """All servos of the robot, vectorised over joints. Pure numpy: no simulator inside, so the
-    same model can be fitted to and compared against a real servo's logged response."""
+    """All servos of the robot. Pure Python and numpy, no simulator inside: the same model can be
+    fitted to a real servo's logged response."""
 
     def __init__(self, rating: ServoRating, lower: np.ndarray, upper: np.ndarray, physics_dt: float) -> None:
         self.rating = rating
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
+        self.physics_dt = physics_dt
         self.delay_steps = int(round(rating.delay / physics_dt))
+        self.update_steps = max(1, int(round(rating.update_period / physics_dt)))
+        """Physics steps per servo-chip update."""
         self._pending: deque[tuple[int, np.ndarray]] = deque()
         self._step = 0
-        self._target = np.zeros_like(self.lower)
-        self._target_list = self._target.tolist()
+        self.target = np.zeros_like(self.lower)
+        self.drive: list[float] = [0.0] * len(self.lower)
+        """The duty torques tau_s*u being applied now (N·m)."""
+        self.torque: list[float] = [0.0] * len(self.lower)
+        """Total servo torques at the last update: drive minus back-EMF and viscous damping."""
+        self.power = 0.0
+        """Mechanical power sum |tau * qd| at the last update (W)."""
         self.set_supply(rating.rated_voltage, 0.0)
+
+    @property
+    def target(self) -> np.ndarray:
+        """The position targets the servos track now (commands older than the delay)."""
+        return self._target
+
+    @target.setter
+    def target(self, value: np.ndarray) -> None:
+        self._target = value
+        self._target_list = value.tolist()
+
+    @property
+    def back_emf_damping(self) -> float:
+        """tau_s / w0 (N·m·s/rad): the motor's own speed-proportional torque loss."""
+        return self.rating.stall_torque / self.rating.no_load_speed
+
+    @property
+    def joint_damping(self) -> float:
+        """Total velocity-proportional torque per rad/s that the simulator must apply."""
+        return self.back_emf_damping + self.damping
 
     def set_supply(self, voltage: float, damping: float) -> None:
         """Set the battery voltage (V) feeding every servo and the joints' viscous damping
@@ -47,24 +82,15 @@ class ServoBank:
         self.damping = float(damping)
         self.stall_torque = self.rating.stall_torque * scale
         self.no_load_speed = self.rating.no_load_speed * scale
-        # Per unit of joint speed: back-EMF (tau_s / w0, voltage independent) plus the loop's kv.
-        self._emf = 1.0 / self.no_load_speed
-
-    @property
-    def target(self) -> np.ndarray:
-        """The position targets the servos are tracking now (after the delay)."""
-        return self._target
-
-    @target.setter
-    def target(self, value: np.ndarray) -> None:
-        self._target = value
-        self._target_list = value.tolist()
 
     def reset(self, target: np.ndarray) -> None:
         """Hold `target` from now on, with nothing in flight (start of an episode)."""
         self._pending.clear()
         self._step = 0
         self.target = np.clip(np.asarray(target, dtype=float), self.lower, self.upper)
+        self.drive = [0.0] * len(self.lower)
+        self.torque = [0.0] * len(self.lower)
+        self.power = 0.0
 
     def command(self, target: np.ndarray) -> None:
         """Send new position targets; they take effect `delay_steps` physics steps from now.
@@ -75,21 +101,26 @@ class ServoBank:
         else:
             self._pending.append((self._step + self.delay_steps, clipped))
 
-    def torque(self, q: Sequence[float], qd: Sequence[float]) -> tuple[list[float], float]:
-        """Joint torques for this physics step from joint positions and speeds, and the
-        mechanical power the servos deliver, sum |tau * qd| (W). Advances the servo clock by
-        one physics step.
+    def due(self) -> bool:
+        """Whether the servo chip updates its drive at this physics step."""
+        return self._step % self.update_steps == 0
 
-        A plain loop over the 12 joints: it runs every physics step, and on 12-element inputs it
-        is faster than numpy (whose per-call overhead dominates at this size)."""
+    def tick(self) -> None:
+        """Advance the servo clock by one physics step."""
+        self._step += 1
+
+    def update(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """The chip's update: new duty torques from joint positions and speeds (held until the
+        next update). A plain loop over the 12 joints: at this size it beats numpy, whose per-call
+        overhead dominates, and it runs hundreds of times per simulated second."""
         pending = self._pending
         while pending and pending[0][0] <= self._step:
             self.target = pending.popleft()[1]
-        self._step += 1
         r = self.rating
         band, kp, kv = r.deadband, r.position_gain, r.velocity_gain
-        stall, emf, damping = self.stall_torque, self._emf, self.damping
-        torques = []
+        stall, emf, damping = self.stall_torque, self.back_emf_damping, self.joint_damping
+        drive = []
+        torque = []
         power = 0.0
         for target, angle, speed in zip(self._target_list, q, qd):
             error = target - angle
@@ -100,10 +131,15 @@ class ServoBank:
             else:
                 error = 0.0
             duty = kp * error - kv * speed
-            duty = 1.0 if duty > 1.0 else (-1.0 if duty < -1.0 else duty)
-            tau = stall * (duty - emf * speed)
-            tau = stall if tau > stall else (-stall if tau < -stall else tau)
+            tau = stall * (1.0 if duty > 1.0 else (-1.0 if duty < -1.0 else duty))
+            # Current limit on the motor's total torque (duty torque minus back-EMF).
+            high, low = stall + emf * speed, -stall + emf * speed
+            tau = high if tau > high else (low if tau < low else tau)
+            drive.append(tau)
             tau -= damping * speed
-            torques.append(tau)
+            torque.append(tau)
             power += abs(tau * speed)
-        return torques, power
+        self.drive = drive
+        self.torque = torque
+        self.power = power
+        return drive

@@ -61,8 +61,14 @@ class World:
         for link in self.links:
             pb.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         self.servos = ServoBank(spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt)
+        self.set_supply(spec.NOMINAL_BATTERY_VOLTAGE, 0.0)
         self._torque_mode = pb.TORQUE_CONTROL
-        self.last_torque = np.zeros(spec.NUM_JOINTS)
+        self.torque_log: list[list[float]] | None = None
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        """Total servo torques (12) at the last servo-chip update."""
+        return np.array(self.servos.torque)
 
     # --- state ------------------------------------------------------------------------------
     def apply_physics(self, draw: PhysicsDraw) -> None:
@@ -74,7 +80,13 @@ class World:
             pb.changeDynamics(self.robot, link, mass=mass, localInertiaDiagonal=inertia, physicsClientId=c)
         for link, mu in draw.foot_friction.items():
             pb.changeDynamics(self.robot, link, lateralFriction=mu, physicsClientId=c)
-        self.servos.set_supply(draw.battery_voltage, draw.motor_damping)
+        self.set_supply(draw.battery_voltage, draw.motor_damping)
+
+    def set_supply(self, voltage: float, damping: float) -> None:
+        """Battery voltage and viscous damping into the servo model and PyBullet's joint damping."""
+        self.servos.set_supply(voltage, damping)
+        for joint in self.joint_ids:
+            pb.changeDynamics(self.robot, joint, jointDamping=self.servos.joint_damping, physicsClientId=self.client)
 
     def reset_robot(self, position: np.ndarray, orientation: np.ndarray, joint_angles: np.ndarray) -> None:
         """Teleport the robot, at rest, with the servos holding `joint_angles`."""
@@ -84,7 +96,6 @@ class World:
         for joint, angle in zip(self.joint_ids, joint_angles):
             pb.resetJointState(self.robot, joint, float(angle), 0.0, physicsClientId=c)
         self.servos.reset(joint_angles)
-        self.last_torque = np.zeros(spec.NUM_JOINTS)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and speeds (12 each, leg-major)."""
@@ -128,21 +139,29 @@ class World:
 
     # --- stepping ---------------------------------------------------------------------------
     def step(self, substeps: int) -> float:
-        """Advance `substeps` physics steps with the servos in the loop. Returns the mechanical
-        energy the servos delivered, sum over steps of sum_j |tau_j * qd_j| * dt (J)."""
+        """Advance `substeps` physics steps with the servos in the loop: at each servo-chip update
+        the joints are read and new duty torques computed; every physics step the duty torques are
+        applied (PyBullet clears applied torques after each step) and PyBullet adds the joint
+        damping. Returns the mechanical energy the servos delivered, sum |tau * qd| * dt (J),
+        evaluated at the chip updates. While `torque_log` is a list, each physics step's applied
+        torques are appended to it (to replay the physics alone, see spotbench.envs.benchmark)."""
         c, robot, joints, mode = self.client, self.robot, self.joint_ids, self._torque_mode
-        servos = self.servos
+        servos, record = self.servos, self.torque_log
         get_states, set_motors, step = pb.getJointStates, pb.setJointMotorControlArray, pb.stepSimulation
+        hold = servos.update_steps * self.physics.dt
         energy = 0.0
-        tau: list[float] = []
+        drive = servos.drive
         for _ in range(substeps):
-            states = get_states(robot, joints, physicsClientId=c)
-            tau, power = servos.torque([s[0] for s in states], [s[1] for s in states])
-            energy += power
-            set_motors(robot, joints, mode, forces=tau, physicsClientId=c)
+            if servos.due():
+                states = get_states(robot, joints, physicsClientId=c)
+                drive = servos.update([s[0] for s in states], [s[1] for s in states])
+                energy += servos.power * hold
+            if record is not None:
+                record.append(drive)
+            set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
             step(physicsClientId=c)
-        self.last_torque = np.array(tau) if tau else self.last_torque
-        return energy * self.physics.dt
+            servos.tick()
+        return energy
 
     def close(self) -> None:
         """Disconnect through the BulletClient, which marks itself closed: a bare disconnect would
