@@ -38,6 +38,26 @@ def observation_dim(contact_sensing: bool, joint_observations: bool) -> int:
     return PAPER_OBS_DIM - (0 if contact_sensing else NUM_LEGS) + (2 * spec.NUM_JOINTS if joint_observations else 0)
 
 
+GYRO_FULL_SCALE = np.radians(2000.0)
+"""MPU-6050 full scale: +-2000 deg/s and +-16 g; readings saturate there."""
+ACCEL_FULL_SCALE = 16 * 9.81
+JOINT_SPEED_FULL_SCALE = 100.0
+
+
+def observation_bounds(contact_sensing: bool, joint_observations: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per-value bounds of the observation: the sensors' full-scale ranges."""
+    high = [np.pi, np.pi / 2] + [GYRO_FULL_SCALE] * 3 + [ACCEL_FULL_SCALE] * 3
+    low = [-v for v in high] + [0.0] * NUM_LEGS
+    high += [1.0] * NUM_LEGS
+    if contact_sensing:
+        low += [0.0] * NUM_LEGS
+        high += [1.0] * NUM_LEGS
+    if joint_observations:
+        low += list(spec.JOINT_LIMITS_LOWER - np.pi) + [-JOINT_SPEED_FULL_SCALE] * spec.NUM_JOINTS
+        high += list(spec.JOINT_LIMITS_UPPER + np.pi) + [JOINT_SPEED_FULL_SCALE] * spec.NUM_JOINTS
+    return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+
+
 class SpotMicroEnv(gym.Env):
     """SpotMicro trotting forward (+x) under a policy that modulates a Bezier gait."""
 
@@ -64,8 +84,9 @@ class SpotMicroEnv(gym.Env):
         self.robot = self.world.robot
         self.gait = BezierGait(cfg.gait)
         self.imu = Imu(cfg.noise)
-        dim = observation_dim(cfg.contact_sensing, cfg.joint_observations)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self._obs_low, self._obs_high = low, high
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._draw = randomization.nominal_draw(self.world.nominal_masses, self.world.foot_links, spec.NOMINAL_BATTERY_VOLTAGE, NOMINAL_FOOT_FRICTION)
         self._steps = 0
@@ -136,6 +157,7 @@ class SpotMicroEnv(gym.Env):
             "joint_acc_sq": float(qdd @ qdd),
             "action_sq": float(a @ a),
             "slip_speed": slip,
+            "stance_feet": int(contacts.sum()),
             "mech_power": work / self.dt,
             "distance": self._x - self._start_x,
             "height": float(pos[2]) - world.terrain.height_at(float(pos[0]), float(pos[1])),
@@ -171,7 +193,9 @@ class SpotMicroEnv(gym.Env):
         if cfg.joint_observations:
             parts += [q, qd]
         roll, pitch = roll_pitch(rotation)
-        return np.concatenate(parts).astype(np.float32), (roll, pitch, q, qd, contacts, body_hit)
+        obs = np.concatenate(parts).astype(np.float32)
+        np.clip(obs, self._obs_low, self._obs_high, out=obs)  # sensors saturate at full scale
+        return obs, (roll, pitch, q, qd, contacts, body_hit)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -46,6 +46,9 @@ class GaitConfig:
     timing_range: float = 0.25
     clearance_range: float = 0.5
     residual_range: tuple[float, float, float] = (0.03, 0.02, 0.03)
+    startup: float = 1.0
+    """Seconds over which the stride grows from 0 to full after a reset. Starting at full stride
+    from a standstill kicks the robot into a 20 degree turn in its first step; real robots ramp."""
 
     def __post_init__(self) -> None:
         if not (self.period > 0 and self.stride >= 0 and self.clearance >= 0 and 0 < self.swing_fraction < 1):
@@ -66,10 +69,18 @@ class BezierGait:
     def __init__(self, config: GaitConfig = GaitConfig()) -> None:
         self.config = config
         self.phase = 0.0
+        self.elapsed = 0.0
         self._neutral_list = [spec.stand_foot_position(leg).tolist() for leg in range(NUM_LEGS)]
 
     def reset(self) -> None:
         self.phase = 0.0
+        self.elapsed = 0.0
+
+    @property
+    def stride_scale(self) -> float:
+        """Fraction of the nominal stride in use (the start-up ramp)."""
+        startup = self.config.startup
+        return 1.0 if startup <= 0.0 else min(1.0, self.elapsed / startup)
 
     @property
     def leg_phases(self) -> np.ndarray:
@@ -91,15 +102,16 @@ class BezierGait:
         a = action.tolist() if isinstance(action, np.ndarray) else list(action)
         clearance = cfg.clearance * (1.0 + cfg.clearance_range * a[1])
         (x0, _, z0), (x1, _, z1), (x2, _, z2), (x3, _, z3) = self.swing_points(clearance).tolist()
-        half, swing_fraction = 0.5 * cfg.stride, cfg.swing_fraction
+        stride = cfg.stride * self.stride_scale
+        half, swing_fraction = 0.5 * stride, cfg.swing_fraction
         rx, ry, rz = cfg.residual_range
         feet = []
         for leg, (phase, neutral) in enumerate(zip(self.leg_phases.tolist(), self._neutral_list)):
             if phase < swing_fraction:
                 s = phase / swing_fraction
-                dx, dz = cubic_bezier(x0, x1, x2, x3, s), cubic_bezier(z0, z1, z2, z3, s)
+                dx, dz = cubic_bezier(x0, x1, x2, x3, s) * self.stride_scale, cubic_bezier(z0, z1, z2, z3, s)
             else:
-                dx, dz = half - cfg.stride * (phase - swing_fraction) / (1.0 - swing_fraction), 0.0
+                dx, dz = half - stride * (phase - swing_fraction) / (1.0 - swing_fraction), 0.0
             base = 2 + 3 * leg
             feet.append([neutral[0] + dx + rx * a[base], neutral[1] + ry * a[base + 1], neutral[2] + dz + rz * a[base + 2]])
         return np.array(feet)
@@ -108,3 +120,4 @@ class BezierGait:
         """Move the phase clock on by dt at the rate that the timing action sets."""
         rate = (1.0 + self.config.timing_range * float(action[0])) / self.config.period
         self.phase = (self.phase + rate * dt) % 1.0
+        self.elapsed += dt

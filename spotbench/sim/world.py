@@ -96,6 +96,9 @@ class World:
         for joint, angle in zip(self.joint_ids, joint_angles):
             pb.resetJointState(self.robot, joint, float(angle), 0.0, physicsClientId=c)
         self.servos.reset(joint_angles)
+        # Contact points are those of the last collision pass: refresh them for the new pose, or
+        # the first observation of an episode would report the previous episode's contacts.
+        pb.performCollisionDetection(physicsClientId=c)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions and speeds (12 each, leg-major)."""

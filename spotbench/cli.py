@@ -1,0 +1,109 @@
+"""The `spotbench` command: one entry point, with a subcommand per job.
+
+Errors a user can cause (a bad flag or value, a missing or corrupt file, an existing run) end
+with one line on stderr naming what is wrong and exit status 2; nothing already written is lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from spotbench.errors import UsageError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message instead of the usage block."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+# --- walk -------------------------------------------------------------------------------------
+def _walk(args: argparse.Namespace) -> int:
+    from spotbench.commands.walk import walk
+
+    result = walk(terrain=args.terrain, seconds=args.seconds, episodes=args.episodes, seed=args.seed, randomize=not args.nominal, gif=args.gif)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        from spotbench.commands.walk import print_walk
+
+        print_walk(result)
+    return 0
+
+
+# --- bench ------------------------------------------------------------------------------------
+def _bench(args: argparse.Namespace) -> int:
+    from spotbench.envs.benchmark import measure
+
+    rows = [measure(terrain, steps=args.steps).as_dict() for terrain in args.terrains]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"{'terrain':8} {'env_steps_per_s':>16} {'physics_limit_steps_per_s':>26} {'ratio':>6}")
+        for r in rows:
+            print(f"{r['terrain']:8} {r['env_steps_per_s']:16.0f} {r['physics_limit_steps_per_s']:26.0f} {r['ratio']:6.2f}")
+        print(f"(physics {rows[0]['substeps']} substeps per control step; limit = replayed physics steps/s / substeps)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="spotbench", description="RL locomotion benchmark for the SpotMicro quadruped (PyBullet).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    walk = sub.add_parser("walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms")
+    walk.add_argument("--terrain", choices=("flat", "rough"), default="flat")
+    walk.add_argument("--seconds", type=_positive_float, default=10.0, help="episode length (s)")
+    walk.add_argument("--episodes", type=_positive_int, default=3)
+    walk.add_argument("--seed", type=int, default=0)
+    walk.add_argument("--nominal", action="store_true", help="turn domain randomization off")
+    walk.add_argument("--gif", type=Path, help="write an animation of the first episode here")
+    walk.add_argument("--json", action="store_true", help="print a JSON object")
+    walk.set_defaults(func=_walk)
+
+    bench = sub.add_parser("bench", help="environment steps/s beside the raw physics rate of the same trajectory")
+    bench.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=["flat", "rough"])
+    bench.add_argument("--steps", type=_positive_int, default=3000, help="control steps timed per terrain")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=_bench)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"spotbench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("spotbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
