@@ -10,7 +10,7 @@ import numpy as np
 from spotbench.envs.config import scenario
 from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv
 from spotbench.errors import UsageError
-from spotbench.evaluate.rollout import open_loop_policy, run_episode, summarize
+from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
 
 
 def walk(terrain: str = "flat", seconds: float = 10.0, episodes: int = 3, seed: int = 0, randomize: bool = True, gif: Path | None = None) -> dict:

@@ -86,3 +86,20 @@ class EnvConfig:
 def scenario(terrain: str = "flat", contact_sensing: bool = True, randomize: bool = True, **overrides) -> EnvConfig:
     """One of the paper's scenarios (flat or rough terrain, with or without contact sensing)."""
     return EnvConfig(terrain=TerrainConfig(kind=terrain), contact_sensing=contact_sensing, randomize=randomize, **overrides)
+
+
+TERRAINS = ("flat", "rough")
+SENSING = ("contact", "no-contact")
+
+
+def scenario_name(terrain: str, sensing: str) -> str:
+    """'flat-contact', 'rough-no-contact', ...: how runs and reports name a scenario."""
+    return f"{terrain}-{sensing}"
+
+
+def parse_scenario(name: str) -> tuple[str, str]:
+    """Inverse of scenario_name; raises ValueError naming the bad scenario."""
+    terrain, _, sensing = name.partition("-")
+    if terrain not in TERRAINS or sensing not in SENSING:
+        raise ValueError(f"unknown scenario {name!r}: expected <{'|'.join(TERRAINS)}>-<{'|'.join(SENSING)}>")
+    return terrain, sensing

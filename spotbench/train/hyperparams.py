@@ -1,0 +1,90 @@
+"""Table 1 of the paper, the one place that holds the algorithms' hyperparameters.
+
+Where Table 1 cannot be followed as written, the deviation is stated here:
+
+- ARS episode length 5000: all three algorithms share the environment's horizon of 500 control
+  steps (10 s, `EnvConfig.horizon`). At 5000 steps an ARS update (64 directions x 2 rollouts)
+  would cost 640 k steps, leaving ARS 6 updates in the 4 M-step budget; identical conditions also
+  require one horizon for all.
+- ARS "evaluation every 10 iterations": every algorithm is evaluated every E environment steps
+  instead (the same E for all), so the learning curves share one x axis.
+- ARS "reward normalization": ARS v2's division of the step by the standard deviation of the
+  collected returns (sigma_R in eq. 2), which sb3-contrib's ARS does; "observation normalization"
+  is a running mean/std filter (VecNormalize, observations only).
+- SAC and PPO get no observation or reward normalization: Table 1 lists it for ARS only.
+- SAC's update ratio is not in Table 1: one gradient step per environment step (SB3's default,
+  and the original SAC's), learning from the first 1000 steps of random actions.
+- PPO's rollout length 2048 is the total over parallel workers: each of K workers collects
+  2048 / K steps, so an update sees the same amount of data whatever K is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+PAPER_TOTAL_STEPS = 4_000_000
+ALGORITHMS = ("ars", "sac", "ppo")
+
+
+@dataclass(frozen=True)
+class ARSParams:
+    """Table 1 (I): linear policy, alpha 0.02, nu 0.02, 64 directions, top 32."""
+
+    n_delta: int = 64
+    n_top: int = 32
+    learning_rate: float = 0.02
+    delta_std: float = 0.02
+    normalize_observations: bool = True
+    zero_policy: bool = True
+
+
+@dataclass(frozen=True)
+class SACParams:
+    """Table 1 (II): 2x256 actor-critic, lr 3e-4, initial entropy coefficient 0.1 (log 0.1 in
+    the table: the log of the coefficient), gamma 0.99, tau 0.01, 1 M buffer, batch 256."""
+
+    net_arch: tuple[int, ...] = (256, 256)
+    learning_rate: float = 3e-4
+    initial_entropy_coefficient: float = 0.1
+    gamma: float = 0.99
+    tau: float = 0.01
+    buffer_size: int = 1_000_000
+    batch_size: int = 256
+    checkpoint_every: int = 8192
+    learning_starts: int = 1000
+    gradient_steps: int = 1
+
+
+@dataclass(frozen=True)
+class PPOParams:
+    """Table 1 (III): 2x256 actor-critic, rollout 2048, 10 epochs, minibatch 256, gamma 0.99,
+    lambda 0.95, clip 0.2, lr 3e-4, Adam."""
+
+    net_arch: tuple[int, ...] = (256, 256)
+    rollout_length: int = 2048
+    n_epochs: int = 10
+    batch_size: int = 256
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    learning_rate: float = 3e-4
+
+
+TABLE1: dict[str, ARSParams | SACParams | PPOParams] = {"ars": ARSParams(), "sac": SACParams(), "ppo": PPOParams()}
+
+
+def params_for(algo: str, overrides: dict[str, Any] | None = None) -> ARSParams | SACParams | PPOParams:
+    """Table 1's parameters for `algo`, with named fields replaced (e.g. a small test budget)."""
+    from spotbench.errors import UsageError
+
+    if algo not in TABLE1:
+        raise UsageError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
+    base = TABLE1[algo]
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - set(asdict(base))
+    if unknown:
+        raise UsageError(f"unknown {algo} hyperparameter(s) {sorted(unknown)}: known are {sorted(asdict(base))}")
+    if "net_arch" in overrides:
+        overrides["net_arch"] = tuple(overrides["net_arch"])
+    return replace(base, **overrides)

@@ -1,0 +1,62 @@
+"""Trained models as plain policies (observation -> action), for evaluation and deployment."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
+
+from spotbench.envs.rollout import Policy
+from spotbench.errors import UsageError
+
+MODEL_FILE = "model.zip"
+NORMALIZER_FILE = "vecnormalize.pkl"
+
+
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    from sb3_contrib import ARS
+
+    return {"ars": ARS, "sac": SAC, "ppo": PPO}[algo]
+
+
+def policy_from_model(model: BaseAlgorithm, normalizer: VecNormalize | None = None) -> Policy:
+    """Deterministic policy of a model; observations go through the normalizer's (frozen) filter
+    first when the model was trained with one (ARS)."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = normalizer.normalize_obs(obs) if normalizer is not None else obs
+        action, _ = model.predict(x, deterministic=True)
+        return action
+
+    return act
+
+
+def load_policy(run_dir: Path) -> Policy:
+    """The final policy of a finished run directory."""
+    config_path = run_dir / "config.json"
+    model_path = run_dir / MODEL_FILE
+    if not config_path.is_file() or not model_path.is_file():
+        raise UsageError(f"{run_dir} is not a finished run directory (no config.json and {MODEL_FILE})")
+    try:
+        algo = json.loads(config_path.read_text())["algo"]
+        model = algorithm_class(algo).load(model_path, device="cpu")
+    except (ValueError, KeyError, OSError, EOFError) as exc:
+        raise UsageError(f"cannot load the model in {run_dir}: {exc}") from exc
+    normalizer = None
+    if (run_dir / NORMALIZER_FILE).is_file():
+        normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
+    return policy_from_model(model, normalizer)
+
+
+def load_normalizer(path: Path) -> VecNormalize:
+    """A saved observation filter, frozen (no more updates), without an environment."""
+    import pickle
+
+    with open(path, "rb") as f:
+        normalizer = pickle.load(f)
+    normalizer.training = False
+    return normalizer

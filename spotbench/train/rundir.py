@@ -1,0 +1,116 @@
+"""A run directory: its files, written so that a kill at any moment loses at most the work since
+the last checkpoint, and never leaves a half-written file.
+
+    config.json           everything needed to reproduce the run (versions included)
+    baseline.json         the open-loop gait on the evaluation seeds (the curve's reference)
+    learning_curve.csv    one row per evaluation
+    checkpoint/           latest full checkpoint: model, normalizer, replay buffer, state.json
+    snapshots/            model-only snapshots (SAC: every 8192 steps, Table 1)
+    model.zip             the final model (and vecnormalize.pkl for ARS)
+    status.json           {"state": "running" | "finished", ...}
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+CURVE_FIELDS = ("env_steps", "wall_s", "return_mean", "return_std", "distance_mean", "fall_rate", "baseline_return")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write via a temporary file in the same directory, fsync, then rename over `path`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def write_json(path: Path, data: Any) -> None:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    from spotbench.errors import UsageError
+
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise UsageError(f"missing file {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UsageError(f"corrupt file {path}: {exc}") from None
+
+
+class RunDir:
+    """Paths and small-file I/O of one training run."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.config = self.path / "config.json"
+        self.status = self.path / "status.json"
+        self.curve = self.path / "learning_curve.csv"
+        self.baseline = self.path / "baseline.json"
+        self.checkpoint = self.path / "checkpoint"
+        self.snapshots = self.path / "snapshots"
+
+    def state(self) -> str:
+        """'new' (nothing there), 'finished', or 'interrupted'."""
+        if not self.path.exists() or not any(self.path.iterdir()):
+            return "new"
+        if self.status.is_file():
+            try:
+                if json.loads(self.status.read_text()).get("state") == "finished":
+                    return "finished"
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                pass
+        return "interrupted"
+
+    def curve_rows(self) -> list[dict[str, float]]:
+        if not self.curve.is_file():
+            return []
+        with open(self.curve, newline="") as f:
+            return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+    def write_curve(self, rows: list[dict[str, float]]) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=CURVE_FIELDS, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _fmt(row[k]) for k in CURVE_FIELDS})
+        atomic_write_text(self.curve, buf.getvalue())
+
+    def save_checkpoint(self, save: "callable[[Path], None]", state: dict[str, Any]) -> None:
+        """Write a full checkpoint into a fresh folder, then swap it in with renames."""
+        tmp = self.path / f".checkpoint.{os.getpid()}.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        save(tmp)
+        write_json(tmp / "state.json", state)
+        old = self.path / ".checkpoint.old"
+        shutil.rmtree(old, ignore_errors=True)
+        if self.checkpoint.exists():
+            self.checkpoint.rename(old)
+        tmp.rename(self.checkpoint)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def checkpoint_state(self) -> dict[str, Any] | None:
+        path = self.checkpoint / "state.json"
+        if not path.is_file():
+            old = self.path / ".checkpoint.old"  # killed between the two renames
+            if (old / "state.json").is_file():
+                old.rename(self.checkpoint)
+            else:
+                return None
+        return read_json(self.checkpoint / "state.json")
+
+
+def _fmt(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else repr(float(value))

@@ -1,0 +1,121 @@
+"""Training end to end with real environments: each algorithm, resume after a real kill, the ARS
+zero policy, bad input. Budgets are tiny; the hyperparameters not overridden are Table 1's."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spotbench.cli import main
+from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
+from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.train.hyperparams import TABLE1, params_for
+from spotbench.train.policies import load_policy
+from spotbench.train.runner import env_config_for, train
+
+SMALL = {
+    "ars": ({"n_delta": 4, "n_top": 2}, 1600),
+    "sac": ({"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 400}, 1000),
+    "ppo": ({"rollout_length": 512, "batch_size": 128}, 2048),
+}
+
+
+def _curve(run: Path) -> list[dict[str, float]]:
+    with open(run / "learning_curve.csv") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("algo", ["ars", "sac", "ppo"])
+def test_each_algorithm_trains_writes_curve_and_model_and_reloads(algo, tmp_path):
+    overrides, steps = SMALL[algo]
+    run = train(algo, "flat-no-contact", 0, steps, tmp_path / algo, workers=2, eval_every=steps // 2, eval_episodes=2, horizon=50, hyperparams=overrides, progress=False)
+    rows = _curve(run)
+    assert rows[0]["env_steps"] < steps // 2 and rows[-1]["env_steps"] >= steps
+    assert all(np.isfinite(r["return_mean"]) for r in rows)
+    assert len({r["baseline_return"] for r in rows}) == 1
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == algo and config["env"]["horizon"] == 50 and "torch" in config["versions"]
+    status = json.loads((run / "status.json").read_text())
+    assert status["state"] == "finished" and status["env_steps"] >= steps
+    policy = load_policy(run)
+    env = SpotMicroEnv(config=env_config_for("flat-no-contact", 50))
+    try:
+        obs, _ = env.reset(seed=0)
+        action = policy(obs)
+        assert action.shape == (14,) and np.all(np.abs(action) <= 1.0)
+    finally:
+        env.close()
+    if algo == "sac":  # Table 1's model snapshots, every checkpoint_every steps
+        assert {p.name for p in (run / "snapshots").iterdir()} == {"sac_400_steps.zip", "sac_800_steps.zip"}
+
+
+def test_ars_zero_policy_reproduces_the_open_loop_return(tmp_path):
+    run = train("ars", "flat-contact", 3, 400, tmp_path / "ars", workers=1, eval_every=400, eval_episodes=3, horizon=50, hyperparams={"n_delta": 2, "n_top": 1}, progress=False)
+    first = _curve(run)[0]
+    assert first["return_mean"] == first["baseline_return"]
+    env = SpotMicroEnv(config=env_config_for("flat-contact", 50))
+    try:
+        seeds = json.loads((run / "config.json").read_text())["eval_seeds"]
+        assert summarize(evaluate_policy(env, open_loop_policy(), seeds))["return_mean"] == first["baseline_return"]
+    finally:
+        env.close()
+
+
+def test_table1_is_the_default():
+    ars, sac, ppo = TABLE1["ars"], TABLE1["sac"], TABLE1["ppo"]
+    assert (ars.n_delta, ars.n_top, ars.learning_rate, ars.delta_std) == (64, 32, 0.02, 0.02)
+    assert (sac.net_arch, sac.learning_rate, sac.initial_entropy_coefficient, sac.gamma, sac.tau, sac.buffer_size, sac.batch_size, sac.checkpoint_every) == ((256, 256), 3e-4, 0.1, 0.99, 0.01, 1_000_000, 256, 8192)
+    assert (ppo.net_arch, ppo.rollout_length, ppo.n_epochs, ppo.batch_size, ppo.gamma, ppo.gae_lambda, ppo.clip_range, ppo.learning_rate) == ((256, 256), 2048, 10, 256, 0.99, 0.95, 0.2, 3e-4)
+    assert params_for("ppo", {"n_epochs": 3}).n_epochs == 3
+
+
+def _cli(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "spotbench.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_resume_after_a_real_kill_continues_the_step_count(tmp_path):
+    out = tmp_path / "ppo"
+    args = ["train", "--algo", "ppo", "--steps", "6144", "--out", str(out), "--workers", "1", "--eval-every", "1024", "--eval-episodes", "1", "--horizon", "40", "--set", "rollout_length=512", "--set", "batch_size=128", "--no-progress"]
+    proc = _cli(*args)
+    deadline = time.time() + 120
+    state = out / "checkpoint" / "state.json"
+    while time.time() < deadline and not (state.is_file() and json.loads(state.read_text())["env_steps"] >= 2048):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = json.loads(state.read_text())["env_steps"]
+    assert 0 < killed_at < 6144
+    before = _curve(out)
+    refused = _cli(*args)
+    assert refused.wait() == 2 and "--resume" in refused.stderr.read()
+    resumed = _cli(*args, "--resume")
+    assert resumed.wait(timeout=300) == 0, resumed.stderr.read()
+    after = _curve(out)
+    steps = [r["env_steps"] for r in after]
+    assert steps == sorted(steps) and steps[-1] >= 6144
+    kept = [r for r in before if r["env_steps"] <= killed_at]
+    assert after[: len(kept)] == kept
+    assert json.loads((out / "status.json").read_text())["env_steps"] >= 6144
+
+
+def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
+    assert main(["train", "--algo", "dqn", "--out", str(tmp_path / "x")]) == 2
+    assert main(["train", "--algo", "ars", "--steps", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert main(["train", "--algo", "ars", "--out", str(tmp_path / "x"), "--set", "n_dlta=3"]) == 2
+    assert not (tmp_path / "x").exists()
+    run = train("ppo", "flat-contact", 0, 256, tmp_path / "done", workers=1, eval_episodes=1, horizon=20, hyperparams={"rollout_length": 128, "batch_size": 64}, progress=False)
+    snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main(["train", "--algo", "ppo", "--steps", "256", "--out", str(run), "--horizon", "20"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "finished run" in err[0]
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == snapshot
