@@ -91,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from spotbench.commands import train_cmd
+    from spotbench.commands import evaluate_cmd, study_cmd, train_cmd
 
-    return [train_cmd.register]
+    return [train_cmd.register, evaluate_cmd.register, study_cmd.register_study, study_cmd.register_report]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

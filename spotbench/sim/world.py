@@ -16,6 +16,7 @@ from pybullet_utils import bullet_client
 
 from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH
+from spotbench.sim.quiet import silent_stdout
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
 from spotbench.sim.terrain import Terrain, TerrainConfig
@@ -39,7 +40,8 @@ class World:
     """The simulated robot on its ground, in its own PyBullet client."""
 
     def __init__(self, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False) -> None:
-        self.bullet = bullet_client.BulletClient(pb.GUI if gui else pb.DIRECT)
+        with silent_stdout():
+            self.bullet = bullet_client.BulletClient(pb.GUI if gui else pb.DIRECT)
         self.client = self.bullet._client
         self.physics = physics
         c = self.client

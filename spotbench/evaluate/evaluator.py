@@ -1,0 +1,103 @@
+"""Post-training evaluation (paper 4.3): deterministic episodes of a trained run, or of the
+built-in open-loop gait, in a chosen terrain, sensing and randomization, with per-episode metrics
+written next to the run.
+
+Files: <dir>/eval/<terrain>-<sensing>-<randomized|nominal>.json with the episodes and their
+summary. Seeds are fixed (EVAL_SEED_BASE + i) and differ from the training curve's, so every
+policy meets the same terrains, physics draws and sensor noise.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from spotbench.envs.config import SENSING, TERRAINS, scenario_name
+from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy, summarize
+from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.errors import UsageError
+from spotbench.train.policies import load_policy
+from spotbench.train.rundir import read_json, write_json
+from spotbench.train.runner import env_config_for
+
+EVAL_SEED_BASE = 3_000_000
+
+
+def condition_name(terrain: str, sensing: str, randomize: bool) -> str:
+    return f"{scenario_name(terrain, sensing)}-{'randomized' if randomize else 'nominal'}"
+
+
+def eval_path(out_dir: Path, terrain: str, sensing: str, randomize: bool) -> Path:
+    return Path(out_dir) / "eval" / f"{condition_name(terrain, sensing, randomize)}.json"
+
+
+def _check(terrain: str, sensing: str, episodes: int) -> None:
+    if terrain not in TERRAINS:
+        raise UsageError(f"unknown terrain {terrain!r}: choose one of {', '.join(TERRAINS)}")
+    if sensing not in SENSING:
+        raise UsageError(f"unknown sensing {sensing!r}: choose one of {', '.join(SENSING)}")
+    if episodes < 1:
+        raise UsageError(f"episodes must be positive, got {episodes}")
+
+
+def run_evaluation(policy: Policy, out_dir: Path, terrain: str, sensing: str, randomize: bool, episodes: int, horizon: int | None = None, label: str = "") -> Path:
+    """Evaluate `policy` and write its episodes and summary; returns the file written."""
+    _check(terrain, sensing, episodes)
+    config = env_config_for(scenario_name(terrain, sensing), horizon)
+    if not randomize:
+        from dataclasses import replace
+
+        config = replace(config, randomize=False)
+    env = SpotMicroEnv(config=config)
+    try:
+        episodes_out = evaluate_policy(env, policy, [EVAL_SEED_BASE + i for i in range(episodes)])
+    finally:
+        env.close()
+    path = eval_path(out_dir, terrain, sensing, randomize)
+    write_json(
+        path,
+        {
+            "policy": label,
+            "terrain": terrain,
+            "sensing": sensing,
+            "randomize": randomize,
+            "horizon": config.horizon,
+            "summary": summarize(episodes_out),
+            "episodes": [e.as_dict() for e in episodes_out],
+        },
+    )
+    return path
+
+
+def evaluate_run(run_dir: Path, episodes: int = 10, terrain: str | None = None, sensing: str | None = None, randomize: bool = True) -> Path:
+    """Evaluate a finished run's final policy; terrain and sensing default to its own scenario.
+    A policy's input size fixes its sensing: evaluating it under the other sensing is refused."""
+    run_dir = Path(run_dir)
+    config = read_json(run_dir / "config.json")
+    own_terrain, _, own_sensing = config["scenario"].partition("-")
+    terrain = terrain or own_terrain
+    sensing = sensing or own_sensing
+    if sensing != own_sensing:
+        raise UsageError(f"{run_dir} was trained with sensing {own_sensing!r}; its policy cannot read {sensing!r} observations")
+    _check(terrain, sensing, episodes)
+    return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, config["env"]["horizon"], label=f"{config['algo']} seed {config['seed']}")
+
+
+def evaluate_open_loop(out_dir: Path, terrain: str, sensing: str, randomize: bool = True, episodes: int = 10, horizon: int | None = None) -> Path:
+    """The built-in reference policy (zero action), evaluated the same way."""
+    return run_evaluation(open_loop_policy(), out_dir, terrain, sensing, randomize, episodes, horizon, label="open-loop gait")
+
+
+def load_evaluation(path: Path) -> dict:
+    data = read_json(path)
+    if "summary" not in data or "episodes" not in data:
+        raise UsageError(f"corrupt evaluation file {path}: no summary/episodes")
+    return data
+
+
+def print_evaluation(path: Path) -> None:
+    data = json.loads(Path(path).read_text())
+    s = data["summary"]
+    print(f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: {s['episodes']} episodes -> {path}")
+    for key in ("return_mean", "return_std", "mean_forward_velocity", "distance", "energy", "mech_energy", "cost_of_transport", "smoothness", "posture", "slip", "fall_rate", "survival_time"):
+        print(f"  {key:22} {s[key]:10.4g}")

@@ -1,0 +1,100 @@
+"""What a study runs: the grid algorithms x terrains x sensing x seeds, each run's budget, and how
+it is evaluated. Two presets:
+
+- paper: the paper's grid, ARS, SAC and PPO x flat, rough x contact, no-contact x 5 seeds x 4 M
+  steps, Table 1's hyperparameters, 10 s episodes.
+- quick: all three algorithms on flat and rough terrain with contact sensing, 2 seeds, 30 k steps
+  each, sized to finish in under 30 minutes on a 2-core machine. Its deviations, printed in every
+  report made from it: 4 s episodes (200 steps) and ARS with 8 directions (top 4), so that ARS gets
+  9 updates in the budget instead of none (an update with Table 1's 64 directions costs 64 k steps
+  at 10 s episodes). SAC, at one gradient step per env step, is what bounds the budget: ~70 steps/s
+  on one core.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from spotbench.envs.config import SENSING, TERRAINS, scenario_name
+from spotbench.errors import UsageError
+from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    preset: str
+    algos: tuple[str, ...]
+    terrains: tuple[str, ...]
+    sensing: tuple[str, ...]
+    seeds: int
+    steps: int
+    horizon: int
+    eval_points: int
+    """Evaluations along each learning curve."""
+    curve_episodes: int
+    final_episodes: int
+    """Episodes per post-training evaluation condition."""
+    workers: int | None = None
+    """Environment workers per run (None: all cores for a single run, 1 when runs share cores)."""
+    hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name, values, allowed in (("algos", self.algos, ALGORITHMS), ("terrains", self.terrains, TERRAINS), ("sensing", self.sensing, SENSING)):
+            if not values:
+                raise UsageError(f"--{name} needs at least one value")
+            bad = [v for v in values if v not in allowed]
+            if bad:
+                raise UsageError(f"unknown {name} {bad}: choose from {', '.join(allowed)}")
+        for name in ("seeds", "steps", "horizon", "eval_points", "curve_episodes", "final_episodes"):
+            if getattr(self, name) < 1:
+                raise UsageError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.workers is not None and self.workers < 1:
+            raise UsageError(f"workers must be positive, got {self.workers}")
+        for algo, overrides in self.hyperparams.items():
+            params_for(algo, overrides)  # validates names
+
+    @property
+    def scenarios(self) -> list[str]:
+        return [scenario_name(t, s) for t in self.terrains for s in self.sensing]
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+PRESETS: dict[str, StudySpec] = {
+    "paper": StudySpec(
+        preset="paper",
+        algos=ALGORITHMS,
+        terrains=TERRAINS,
+        sensing=SENSING,
+        seeds=5,
+        steps=PAPER_TOTAL_STEPS,
+        horizon=500,
+        eval_points=20,
+        curve_episodes=5,
+        final_episodes=20,
+    ),
+    "quick": StudySpec(
+        preset="quick",
+        algos=ALGORITHMS,
+        terrains=TERRAINS,
+        sensing=("contact",),
+        seeds=2,
+        steps=30_000,
+        horizon=200,
+        eval_points=6,
+        curve_episodes=3,
+        final_episodes=5,
+        workers=1,
+        hyperparams={"ars": {"n_delta": 8, "n_top": 4}},
+    ),
+}
+
+
+def make_spec(preset: str, **overrides: Any) -> StudySpec:
+    """A preset with command-line overrides (None values are ignored)."""
+    if preset not in PRESETS:
+        raise UsageError(f"unknown preset {preset!r}: choose one of {', '.join(PRESETS)}")
+    changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items() if v is not None}
+    return replace(PRESETS[preset], **changes)
