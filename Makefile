@@ -21,7 +21,8 @@ test-fast: setup
 	$(PY) -m pytest -q -m "not slow"
 
 demo: setup
-	$(VENV)/bin/spotbench demo
+	$(VENV)/bin/spotbench walk --episodes 1 --gif demo/walk.gif
+	$(VENV)/bin/spotbench study --preset quick --out demo/quick-study
 
 bench: setup
 	$(VENV)/bin/spotbench bench

@@ -58,9 +58,9 @@ def _bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print(f"{'terrain':8} {'env_steps_per_s':>16} {'physics_limit_steps_per_s':>26} {'ratio':>6}")
+        print(f"{'terrain':8} {'env_steps_per_s':>16} {'physics_steps_per_s':>20} {'physics_limit_steps_per_s':>26} {'ratio':>6}")
         for r in rows:
-            print(f"{r['terrain']:8} {r['env_steps_per_s']:16.0f} {r['physics_limit_steps_per_s']:26.0f} {r['ratio']:6.2f}")
+            print(f"{r['terrain']:8} {r['env_steps_per_s']:16.0f} {r['physics_steps_per_s']:20.0f} {r['physics_limit_steps_per_s']:26.0f} {r['ratio']:6.2f}")
         print(f"(physics {rows[0]['substeps']} substeps per control step; limit = replayed physics steps/s / substeps)")
     return 0
 

@@ -30,9 +30,12 @@ def silent_stdout() -> Iterator[None]:
 
 
 def _flush_c_stdio() -> None:
-    try:
-        import ctypes
+    import ctypes
+    import ctypes.util
 
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):
-        pass
+    for name in (ctypes.util.find_library("c") or "libc.so.6", None):
+        try:
+            ctypes.CDLL(name).fflush(None)
+            return
+        except (OSError, AttributeError):
+            continue

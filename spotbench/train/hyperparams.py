@@ -14,6 +14,8 @@ Where Table 1 cannot be followed as written, the deviation is stated here:
 - SAC and PPO get no observation or reward normalization: Table 1 lists it for ARS only.
 - SAC's update ratio is not in Table 1: one gradient step per environment step (SB3's default,
   and the original SAC's), learning from the first 1000 steps of random actions.
+- SAC's and PPO's initial action standard deviation is not in Table 1: 0.2 for both instead of
+  SB3's ~1.0 (see PPOParams.initial_action_std for the measurement behind it).
 - PPO's rollout length 2048 is the total over parallel workers: each of K workers collects
   2048 / K steps, so an update sees the same amount of data whatever K is.
 """
@@ -54,6 +56,10 @@ class SACParams:
     checkpoint_every: int = 8192
     learning_starts: int = 1000
     gradient_steps: int = 1
+    initial_action_std: float = 0.2
+    """Not in Table 1: the actor's initial std before tanh (SB3 starts near 1.0, which drowns the
+    gait as it does for PPO). Set through the log-std head's bias, so SAC starts from the same
+    exploration scale as PPO; entropy tuning (target -14) takes it from there."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,11 @@ class PPOParams:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     learning_rate: float = 3e-4
+    initial_action_std: float = 0.2
+    """Not in Table 1. SB3's default, 1.0, drowns the gait: actions drawn with std 1 give returns of
+    -500 to -1300 against +100 for the open-loop gait (smoothness and posture penalties), and after
+    80 k steps the policy's std was still 0.95 and its deterministic return -360. 0.2 is the scale
+    of a useful residual, about that of SAC's and ARS's early exploration."""
 
 
 TABLE1: dict[str, ARSParams | SACParams | PPOParams] = {"ars": ARSParams(), "sac": SACParams(), "ppo": PPOParams()}

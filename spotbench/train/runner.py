@@ -105,6 +105,10 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
             policy_kwargs={"net_arch": list(p2.net_arch)},
             **common,
         )
+        # Initial exploration scale: a state-independent std of initial_action_std (before tanh).
+        with torch.no_grad():
+            model.actor.log_std.weight.zero_()
+            model.actor.log_std.bias.fill_(float(np.log(p2.initial_action_std)))
     else:
         from stable_baselines3 import PPO
 
@@ -120,7 +124,7 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
             gamma=p3.gamma,
             gae_lambda=p3.gae_lambda,
             clip_range=p3.clip_range,
-            policy_kwargs={"net_arch": {"pi": list(p3.net_arch), "vf": list(p3.net_arch)}},
+            policy_kwargs={"net_arch": {"pi": list(p3.net_arch), "vf": list(p3.net_arch)}, "log_std_init": float(np.log(p3.initial_action_std))},
             **common,
         )
     return model, env
