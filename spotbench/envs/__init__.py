@@ -1,0 +1,1 @@
+"""The Gymnasium environment and what it is measured with."""

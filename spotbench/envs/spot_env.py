@@ -130,9 +130,9 @@ class SpotMicroEnv(gym.Env):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (ACTION_DIM,):
             raise ValueError(f"action must have {ACTION_DIM} values, got shape {np.shape(action)}")
-        bad = np.flatnonzero(~np.isfinite(a))
-        if bad.size:
-            raise ValueError(f"action[{bad[0]}] is {a[bad[0]]}: actions must be finite")
+        if not np.isfinite(a).all():
+            bad = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise ValueError(f"action[{bad}] is {a[bad]}: actions must be finite")
         a = np.clip(a, -1.0, 1.0)
         cfg, world, w = self.config, self.world, self.config.reward
         self.gait.advance(self.dt, a)

@@ -24,7 +24,7 @@ which neither lags nor saturates.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -111,8 +111,13 @@ class ServoBank:
 
     def update(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         """The chip's update: new duty torques from joint positions and speeds (held until the
-        next update). A plain loop over the 12 joints: at this size it beats numpy, whose per-call
-        overhead dominates, and it runs hundreds of times per simulated second."""
+        next update)."""
+        return self.update_from_states(zip(q, qd))
+
+    def update_from_states(self, states: Iterable[Sequence[float]]) -> list[float]:
+        """`update` from rows that start (position, speed, ...), as PyBullet's getJointStates
+        returns them. A plain loop over the 12 joints: at this size it beats numpy, whose
+        per-call overhead dominates, and it runs hundreds of times per simulated second."""
         pending = self._pending
         while pending and pending[0][0] <= self._step:
             self.target = pending.popleft()[1]
@@ -122,7 +127,8 @@ class ServoBank:
         drive = []
         torque = []
         power = 0.0
-        for target, angle, speed in zip(self._target_list, q, qd):
+        for target, state in zip(self._target_list, states):
+            angle, speed = state[0], state[1]
             error = target - angle
             if error > band:
                 error -= band

@@ -158,8 +158,7 @@ class World:
         drive = servos.drive
         for _ in range(substeps):
             if servos.due():
-                states = get_states(robot, joints, physicsClientId=c)
-                drive = servos.update([s[0] for s in states], [s[1] for s in states])
+                drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
                 energy += servos.power * hold
             if record is not None:
                 record.append(drive)
