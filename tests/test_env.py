@@ -126,11 +126,12 @@ def test_robot_spawned_upside_down_terminates_with_fall_penalty():
     env = SpotMicroEnv()
     try:
         env.reset(seed=0, options={"orientation": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 0.3]})
-        for step in range(10):
+        steps = 0
+        term = trunc = False
+        while not (term or trunc) and steps < 10:
             _, reward, term, trunc, info = env.step(np.zeros(14))
-            if term:
-                break
-        assert term and not trunc and info["fell"] and step < 10
+            steps += 1
+        assert term and not trunc and info["fell"] and steps <= 3
         assert info["reward_terms"]["fall"] == -env.config.reward.fall
     finally:
         env.close()

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -39,13 +38,17 @@ def test_each_algorithm_trains_writes_curve_and_model_and_reloads(algo, tmp_path
     overrides, steps = SMALL[algo]
     run = train(algo, "flat-no-contact", 0, steps, tmp_path / algo, workers=2, eval_every=steps // 2, eval_episodes=2, horizon=50, hyperparams=overrides, progress=False)
     rows = _curve(run)
-    assert rows[0]["env_steps"] < steps // 2 and rows[-1]["env_steps"] >= steps
+    status = json.loads((run / "status.json").read_text())
+    if algo == "ars":  # whole updates only, never past the budget (one update is at most 400 steps)
+        assert steps - 400 < status["env_steps"] <= steps
+    else:
+        assert status["env_steps"] >= steps
+    assert rows[0]["env_steps"] < steps // 2 and rows[-1]["env_steps"] == status["env_steps"]
     assert all(np.isfinite(r["return_mean"]) for r in rows)
     assert len({r["baseline_return"] for r in rows}) == 1
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == algo and config["env"]["horizon"] == 50 and "torch" in config["versions"]
-    status = json.loads((run / "status.json").read_text())
-    assert status["state"] == "finished" and status["env_steps"] >= steps
+    assert status["state"] == "finished"
     policy = load_policy(run)
     env = SpotMicroEnv(config=env_config_for("flat-no-contact", 50))
     try:

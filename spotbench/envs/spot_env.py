@@ -21,7 +21,7 @@ import pybullet as pb
 from spotbench.envs.config import EnvConfig, scenario
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
-from spotbench.robot.kinematics import legs_ik
+from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
 from spotbench.sim.world import World
@@ -31,6 +31,8 @@ PAPER_OBS_DIM = IMU_DIM + 2 * NUM_LEGS
 """Table 1's 16: IMU (8), leg phases (4), foot contacts (4)."""
 NOMINAL_FOOT_FRICTION = 1.0
 REWARD_TERMS = ("forward", "posture", "smoothness", "energy", "slip", "fall")
+_STAND_FEET_XY = [(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet())]
+"""Where the feet stand at the spawn point: the spawn height clears the ground under them."""
 
 
 def observation_dim(contact_sensing: bool, joint_observations: bool) -> int:
@@ -113,7 +115,7 @@ class SpotMicroEnv(gym.Env):
         self._action = np.zeros(ACTION_DIM)
         angles = legs_ik(self.gait.foot_targets(self._action))
         options = options or {}
-        ground = max(world.terrain.height_at(float(x), float(y)) for x, y, _ in spec_feet_xy())
+        ground = max(world.terrain.height_at(x, y) for x, y in _STAND_FEET_XY)
         position = np.asarray(options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float)
         orientation = np.asarray(options.get("orientation", [0.0, 0.0, 0.0, 1.0]), dtype=float)
         world.reset_robot(position, orientation, angles)
@@ -213,9 +215,3 @@ class SpotMicroEnv(gym.Env):
     def close(self) -> None:
         self.world.close()
 
-
-def spec_feet_xy() -> list[tuple[float, float, float]]:
-    """Body-frame stand foot positions at the spawn point (x, y, z), for the spawn height."""
-    from spotbench.robot.kinematics import hip_to_body, stand_feet
-
-    return [tuple(p) for p in hip_to_body(stand_feet())]

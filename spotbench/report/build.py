@@ -45,11 +45,11 @@ def _cell(scores: list[float]) -> str:
 
 def _provenance(data: StudyData) -> str:
     spec = data.spec
-    overrides = "; ".join(f"{a}: {o}" for a, o in spec["hyperparams"].items() if o) or "none (Table 1 as is)"
+    overrides = "; ".join(f"{a}: {o}" for a, o in spec["hyperparams"].items() if o) or "none"
     return (
         f"preset `{spec['preset']}`: {spec['steps']:,} env steps per run, {spec['seeds']} seeds, "
         f"scenarios {', '.join(data.scenarios)}, {spec['horizon']}-step episodes, "
-        f"{spec['final_episodes']} evaluation episodes per condition; deviations from Table 1: {overrides}"
+        f"{spec['final_episodes']} evaluation episodes per condition; hyperparameters of Table 1 (with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
     )
 
 

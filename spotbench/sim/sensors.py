@@ -59,7 +59,6 @@ class Imu:
 
     def read(self, rotation: np.ndarray, angular_velocity: np.ndarray, linear_acceleration: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """[roll, pitch, gyro x y z (rad/s, body frame), accel x y z (m/s^2, body frame)]."""
-        n = self.noise
         white = rng.standard_normal(8)
         out = np.empty(8)
         out[0:2] = roll_pitch(rotation)

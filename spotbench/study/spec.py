@@ -4,11 +4,12 @@ it is evaluated. Two presets:
 - paper: the paper's grid, ARS, SAC and PPO x flat, rough x contact, no-contact x 5 seeds x 4 M
   steps, Table 1's hyperparameters, 10 s episodes.
 - quick: all three algorithms on flat and rough terrain with contact sensing, 2 seeds, 30 k steps
-  each, sized to finish in under 30 minutes on a 2-core machine. Its deviations, printed in every
-  report made from it: 4 s episodes (200 steps) and ARS with 8 directions (top 4), so that ARS gets
-  9 updates in the budget instead of none (an update with Table 1's 64 directions costs 64 k steps
-  at 10 s episodes). SAC, at one gradient step per env step, is what bounds the budget: ~70 steps/s
-  on one core.
+  each, sized to finish in under 30 minutes on a 2-core machine, with Table 1's hyperparameters.
+  Its one deviation, printed in every report made from it: 4 s episodes (200 steps), so that ARS
+  (64 directions x 2 rollouts) fits one update of at most 25.6 k steps in the budget; at 10 s
+  episodes an update costs 64 k. SAC, at one gradient step per env step (~55 steps/s on one core),
+  is what bounds the budget. (With 8 directions instead, ARS's updates were mostly noise: its return
+  fell from 25 to -31 over 9 updates.)
 """
 
 from __future__ import annotations
@@ -87,7 +88,6 @@ PRESETS: dict[str, StudySpec] = {
         curve_episodes=3,
         final_episodes=5,
         workers=1,
-        hyperparams={"ars": {"n_delta": 8, "n_top": 4}},
     ),
 }
 

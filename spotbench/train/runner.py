@@ -265,6 +265,8 @@ def train(
         raise UsageError(f"eval interval must be positive, got {eval_every}")
     config = env_config_for(scenario_id, horizon)
     params = params_for(algo, hyperparams)
+    if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
+        raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
     run = RunDir(out_dir)
     state = run.state()
     if state == "finished" and not force:
@@ -333,6 +335,11 @@ def train(
         trainer.shown = int(model.num_timesteps)
         try:
             remaining = total_steps - int(model.num_timesteps)
+            if algo == "ars":
+                # Never exceed the budget: sb3-contrib starts an update whenever the step count is
+                # below its target, so aim the target one worst-case update (two full rollouts per
+                # direction) short of the budget; without this it overshoots by up to an update.
+                remaining -= _ars_update_cost(params, config) - 1
             if remaining > 0:
                 learn_kwargs: dict[str, Any] = {"total_timesteps": remaining, "callback": trainer, "reset_num_timesteps": False, "tb_log_name": algo}
                 async_eval = None
@@ -362,6 +369,11 @@ def train(
     finally:
         eval_env.close()
     return run.path
+
+
+def _ars_update_cost(params: ARSParams, config: EnvConfig) -> int:
+    """Most env steps one ARS update can take: +/- rollouts of a full horizon per direction."""
+    return 2 * params.n_delta * config.horizon
 
 
 def _plain_vec_env(config: EnvConfig) -> VecEnv:
