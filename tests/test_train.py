@@ -114,6 +114,7 @@ def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
     assert main(["train", "--algo", "dqn", "--out", str(tmp_path / "x")]) == 2
     assert main(["train", "--algo", "ars", "--steps", "-1", "--out", str(tmp_path / "x")]) == 2
     assert main(["train", "--algo", "ars", "--out", str(tmp_path / "x"), "--set", "n_dlta=3"]) == 2
+    assert main(["train", "--algo", "ars", "--steps", "1000", "--out", str(tmp_path / "x")]) == 2  # < one update
     assert not (tmp_path / "x").exists()
     run = train("ppo", "flat-contact", 0, 256, tmp_path / "done", workers=1, eval_episodes=1, horizon=20, hyperparams={"rollout_length": 128, "batch_size": 64}, progress=False)
     snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}

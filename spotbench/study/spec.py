@@ -3,8 +3,9 @@ it is evaluated. Two presets:
 
 - paper: the paper's grid, ARS, SAC and PPO x flat, rough x contact, no-contact x 5 seeds x 4 M
   steps, Table 1's hyperparameters, 10 s episodes.
-- quick: all three algorithms on flat and rough terrain with contact sensing, 2 seeds, 30 k steps
-  each, sized to finish in under 30 minutes on a 2-core machine, with Table 1's hyperparameters.
+- quick: all three algorithms on flat terrain with and without contact sensing (each policy also
+  evaluated on rough terrain), 2 seeds, 30 k steps each, sized to finish in under 30 minutes on a
+  2-core machine, with Table 1's hyperparameters.
   Its one deviation, printed in every report made from it: 4 s episodes (200 steps), so that ARS
   (64 directions x 2 rollouts) fits one update of at most 25.6 k steps in the budget; at 10 s
   episodes an update costs 64 k. SAC, at one gradient step per env step (~55 steps/s on one core),
@@ -79,8 +80,8 @@ PRESETS: dict[str, StudySpec] = {
     "quick": StudySpec(
         preset="quick",
         algos=ALGORITHMS,
-        terrains=TERRAINS,
-        sensing=("contact",),
+        terrains=("flat",),
+        sensing=SENSING,
         seeds=2,
         steps=30_000,
         horizon=200,

@@ -105,8 +105,13 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
             policy_kwargs={"net_arch": list(p2.net_arch)},
             **common,
         )
-        # Initial exploration scale: a state-independent std of initial_action_std (before tanh).
+        # Start where ARS (zero policy) and PPO (output layer scaled by 0.01) start: at the
+        # open-loop gait, mean action ~0; and explore with a state-independent std of
+        # initial_action_std (before tanh). PyTorch's default init of the mean head alone made
+        # SAC's first deterministic policy fall in 2 of 3 episodes.
         with torch.no_grad():
+            model.actor.mu.weight.mul_(0.01)
+            model.actor.mu.bias.zero_()
             model.actor.log_std.weight.zero_()
             model.actor.log_std.bias.fill_(float(np.log(p2.initial_action_std)))
     else:
@@ -164,6 +169,8 @@ class _Trainer(BaseCallback):
         self.next_eval = 0 if last < 0 else (int(last) // eval_every + 1) * eval_every
         self.next_snapshot = snapshot_every if snapshot_every else None
         self.shown = 0
+        self._last_fingerprint: bytes | None = None
+        self._last_summary: dict[str, float] = {}
 
     def wall(self) -> float:
         return self.wall_offset + time.perf_counter() - self.started
@@ -171,13 +178,25 @@ class _Trainer(BaseCallback):
     def _normalizer(self) -> VecNormalize | None:
         return self.model.get_vec_normalize_env()
 
+    def _fingerprint(self, normalizer: VecNormalize | None) -> bytes:
+        """What the deterministic policy depends on: its weights (and observation filter)."""
+        parts = [p.detach().cpu().numpy().tobytes() for p in self.model.policy.parameters()]
+        if normalizer is not None:
+            parts += [normalizer.obs_rms.mean.tobytes(), normalizer.obs_rms.var.tobytes()]
+        return b"".join(parts)
+
     def evaluate(self) -> None:
         n = int(self.model.num_timesteps)
         normalizer = self._normalizer()
-        frozen = None
-        if normalizer is not None:
-            frozen = _frozen_copy(normalizer)
-        summary = summarize(evaluate_policy(self.eval_env, policy_from_model(self.model, frozen), self.seeds))
+        fingerprint = self._fingerprint(normalizer)
+        if fingerprint == self._last_fingerprint:
+            # ARS changes its policy once per update: between updates the curve is flat, and
+            # re-running the same deterministic episodes would only repeat the last numbers.
+            summary = self._last_summary
+        else:
+            frozen = _frozen_copy(normalizer) if normalizer is not None else None
+            summary = summarize(evaluate_policy(self.eval_env, policy_from_model(self.model, frozen), self.seeds))
+            self._last_fingerprint, self._last_summary = fingerprint, summary
         self.rows.append(
             {
                 "env_steps": n,
