@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import os
 import platform
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from spotbench.report import figures
-from spotbench.report.data import StudyData, load_study, own_condition
+from spotbench.report.data import StudyData, cross_condition, load_study, own_condition
 from spotbench.report.stats import iqm, probability_of_improvement, probability_of_improvement_ci, stratified_bootstrap_ci
 from spotbench.train.rundir import atomic_write_text
 
@@ -53,26 +54,26 @@ def _provenance(data: StudyData) -> str:
     )
 
 
-def _tasks(data: StudyData, algo: str, metric: str, scenarios: list[str], sign: float) -> list[list[float]]:
-    return [[sign * v for v in data.scores(algo, sc, own_condition(sc), metric)] for sc in scenarios]
+def _tasks(data: StudyData, algo: str, metric: str, scenarios: list[str], sign: float, condition: Callable[[str], str] = own_condition) -> list[list[float]]:
+    return [[sign * v for v in data.scores(algo, sc, condition(sc), metric)] for sc in scenarios]
 
 
-def _poi_text(data: StudyData, a: str, b: str, metric: str, scenarios: list[str], lower_better: bool) -> tuple[float, float, float]:
+def _poi_text(data: StudyData, a: str, b: str, metric: str, scenarios: list[str], lower_better: bool, condition: Callable[[str], str] = own_condition) -> tuple[float, float, float]:
     sign = -1.0 if lower_better else 1.0
-    x, y = _tasks(data, a, metric, scenarios, sign), _tasks(data, b, metric, scenarios, sign)
+    x, y = _tasks(data, a, metric, scenarios, sign, condition), _tasks(data, b, metric, scenarios, sign, condition)
     return probability_of_improvement(x, y), *probability_of_improvement_ci(x, y)
 
 
-def _claim(data: StudyData, best: str, metric: str, scenarios: list[str], lower_better: bool) -> tuple[str, str]:
+def _claim(data: StudyData, best: str, metric: str, scenarios: list[str], lower_better: bool, condition: Callable[[str], str] = own_condition) -> tuple[str, str]:
     """Our numbers for a claim that `best` is best on `metric`, and a verdict from P(best > other)."""
     algos = [a for a in data.spec["algos"] if a != best]
     scenarios = [s for s in scenarios if s in data.scenarios]
     if best not in data.spec["algos"] or not algos or not scenarios:
         return "not in this study", "not tested"
-    ours = ", ".join(f"{a.upper()} {_fmt(iqm(sum(_tasks(data, a, metric, scenarios, 1.0), [])))}" for a in data.spec["algos"])
+    ours = ", ".join(f"{a.upper()} {_fmt(iqm(sum(_tasks(data, a, metric, scenarios, 1.0, condition), [])))}" for a in data.spec["algos"])
     verdicts = []
     for other in algos:
-        p, low, high = _poi_text(data, best, other, metric, scenarios, lower_better)
+        p, low, high = _poi_text(data, best, other, metric, scenarios, lower_better, condition)
         ours += f"; P({best.upper()} better than {other.upper()}) = {p:.2f} [{low:.2f}, {high:.2f}]"
         verdicts.append("yes" if low > 0.5 else ("no" if high < 0.5 else "open"))
     direction = "same direction as the paper" if all(v == "yes" for v in verdicts) else ("opposite direction" if any(v == "no" for v in verdicts) else "mixed")
@@ -153,18 +154,22 @@ def write_report(study_dir: Path) -> Path:
 
     flat = [s for s in data.scenarios if s == "flat-contact"]
     rough = [s for s in data.scenarios if s.startswith("rough")]
+    # Without rough-terrain training, the rough claim is tested on flat-trained policies on rough.
+    rough_condition, rough_note = (own_condition, "") if rough else (cross_condition, " (ours: flat-trained policies evaluated on rough terrain)")
+    rough = rough or data.scenarios
     claims = [
         ("ARS reaches the highest final return on flat terrain with contact sensing", "ARS 17.4, SAC 10.2, PPO 7.2", "ars", "return_mean", flat, False),
         ("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", "slip", data.scenarios, True),
         ("SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", "fall_rate", data.scenarios, True),
         ("ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", "energy", data.scenarios, True),
         ("SAC moves its joints most smoothly", "SAC 0.8, ARS 1.2, PPO 2.2", "sac", "smoothness", data.scenarios, True),
-        ("SAC performs best on rough terrain", "SAC highest (Fig. 5)", "sac", "return_mean", rough, False),
     ]
     lines += ["## The paper's claims beside ours", "", f"Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with a CI above 0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; with fewer than {MIN_SEEDS_FOR_VERDICT} seeds no verdict is given, only the direction of our data. Returns are on different scales (the paper gives no reward weights), so orderings are compared, not raw values.", "", "| claim (paper) | paper's numbers | ours | verdict |", "|---|---|---|---|"]
     for text, paper, best, metric, scs, lower in claims:
         ours, verdict = _claim(data, best, metric, scs, lower)
         lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+    ours, verdict = _claim(data, "sac", "return_mean", rough, False, rough_condition)
+    lines.append(f"| SAC performs best on rough terrain{rough_note} | SAC highest (Fig. 5) | {ours} | {verdict} |")
     conv = [(a, sum((_curve_auc(data, a, s) for s in data.scenarios), [])) for a in data.spec["algos"]]
     conv_text = ", ".join(f"{a.upper()} {_fmt(iqm(v))}" for a, v in conv)
     lines.append(f"| ARS converges fastest | ARS fastest in all panels of Fig. 2 | mean evaluation return over the curve: {conv_text} | {'consistent' if conv and max(conv, key=lambda t: iqm(t[1]))[0] == 'ars' else 'not consistent'} (descriptive) |")
