@@ -9,7 +9,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv
-from spotbench.robot import spec
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """Observation -> action; deterministic for evaluation."""
@@ -82,7 +81,7 @@ def run_episode(env: SpotMicroEnv, policy: Policy, seed: int | None = None, fram
             break
     distance = float(info["metrics"]["distance"])
     survival = steps * env.dt
-    mass = sum(env.physics_params()["link_masses"].values()) if env.config.randomize else spec.TOTAL_MASS
+    mass = sum(env.physics_params()["link_masses"].values())
     return EpisodeMetrics(
         episode_return=total,
         mean_forward_velocity=distance / survival,

@@ -17,6 +17,7 @@ import io
 import json
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +88,7 @@ class RunDir:
             writer.writerow({k: _fmt(row[k]) for k in CURVE_FIELDS})
         atomic_write_text(self.curve, buf.getvalue())
 
-    def save_checkpoint(self, save: "callable[[Path], None]", state: dict[str, Any]) -> None:
+    def save_checkpoint(self, save: Callable[[Path], None], state: dict[str, Any]) -> None:
         """Write a full checkpoint into a fresh folder, then swap it in with renames."""
         tmp = self.path / f".checkpoint.{os.getpid()}.tmp"
         shutil.rmtree(tmp, ignore_errors=True)

@@ -7,6 +7,7 @@ rollouts included: sb3-contrib's ARS counts them), and the same evaluation sched
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import shutil
@@ -50,13 +51,14 @@ def _make_env(config: EnvConfig) -> SpotMicroEnv:
     return SpotMicroEnv(config=config)
 
 
-def _vec_env(config: EnvConfig, workers: int) -> VecEnv:
+def _vec_env(config: EnvConfig, workers: int = 1) -> VecEnv:
+    """`workers` environments, in subprocesses when there is more than one."""
     factories = [partial(_make_env, config)] * workers
     return SubprocVecEnv(factories, start_method="fork") if workers > 1 else DummyVecEnv(factories)
 
 
 def _normalized_env(config: EnvConfig) -> VecNormalize:
-    return VecNormalize(DummyVecEnv([partial(_make_env, config)]), norm_obs=True, norm_reward=False)
+    return VecNormalize(_vec_env(config), norm_obs=True, norm_reward=False)
 
 
 def versions() -> dict[str, str]:
@@ -84,13 +86,13 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
         from sb3_contrib import ARS
 
         p: ARSParams = params
-        env: VecEnv = _normalized_env(config) if p.normalize_observations else DummyVecEnv([partial(_make_env, config)])
+        env: VecEnv = _normalized_env(config) if p.normalize_observations else _vec_env(config)
         model = ARS("LinearPolicy", env, n_delta=p.n_delta, n_top=p.n_top, learning_rate=p.learning_rate, delta_std=p.delta_std, zero_policy=p.zero_policy, **common)
     elif algo == "sac":
         from stable_baselines3 import SAC
 
         p2: SACParams = params
-        env = DummyVecEnv([partial(_make_env, config)])
+        env = _vec_env(config)
         model = SAC(
             "MlpPolicy",
             env,
@@ -139,11 +141,9 @@ def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, te
     ckpt = run.checkpoint
     cls = algorithm_class(algo)
     if algo == "ars" and (ckpt / NORMALIZER_FILE).is_file():
-        env: VecEnv = VecNormalize.load(str(ckpt / NORMALIZER_FILE), DummyVecEnv([partial(_make_env, config)]))
-    elif algo == "ppo":
-        env = _vec_env(config, workers)
+        env: VecEnv = VecNormalize.load(str(ckpt / NORMALIZER_FILE), _vec_env(config))
     else:
-        env = DummyVecEnv([partial(_make_env, config)])
+        env = _vec_env(config, workers if algo == "ppo" else 1)
     try:
         model = cls.load(ckpt / MODEL_FILE, env=env, device="cpu", tensorboard_log=str(tensorboard) if tensorboard else None)
         if algo == "sac" and (ckpt / "replay_buffer.pkl").is_file():
@@ -365,7 +365,7 @@ def train(
                 if algo == "ars" and workers > 1:
                     from sb3_contrib.common.vec_env import AsyncEval
 
-                    worker_env = partial(_normalized_env if params.normalize_observations else _plain_vec_env, config)
+                    worker_env = partial(_normalized_env if params.normalize_observations else _vec_env, config)
                     async_eval = AsyncEval([worker_env] * workers, model.policy, start_method="fork")
                     async_eval.seed(seed)
                     learn_kwargs["async_eval"] = async_eval
@@ -395,12 +395,6 @@ def _ars_update_cost(params: ARSParams, config: EnvConfig) -> int:
     return 2 * params.n_delta * config.horizon
 
 
-def _plain_vec_env(config: EnvConfig) -> VecEnv:
-    return DummyVecEnv([partial(_make_env, config)])
-
-
 def json_round_trip(value: Any) -> Any:
     """A value as it reads back from JSON (tuples become lists), for comparing configs."""
-    import json
-
     return json.loads(json.dumps(value))
