@@ -15,7 +15,10 @@ Where Table 1 cannot be followed as written, the deviation is stated here:
 - SAC's update ratio is not in Table 1: one gradient step per environment step (SB3's default,
   and the original SAC's), learning from the first 1000 steps of random actions.
 - SAC's and PPO's initial action standard deviation is not in Table 1: 0.2 for both instead of
-  SB3's ~1.0 (see PPOParams.initial_action_std for the measurement behind it).
+  SB3's ~1.0 (see PPOParams.initial_action_std for the measurement behind it). SAC's mean head
+  starts scaled by 0.01, as SB3 already does for PPO's, so that all three algorithms start at the
+  open-loop gait (ARS from its zero policy).
+- ARS never exceeds the step budget: it runs only updates whose worst case fits in what is left.
 - PPO's rollout length 2048 is the total over parallel workers: each of K workers collects
   2048 / K steps, so an update sees the same amount of data whatever K is.
 """
