@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ def walk(terrain: str = "flat", seconds: float = 10.0, episodes: int = 3, seed: 
     mean figures. With `gif`, the first episode is rendered to an animated GIF."""
     if gif is not None and gif.suffix.lower() != ".gif":
         raise UsageError(f"--gif must name a .gif file, got {gif}")
-    config = scenario(terrain, randomize=randomize, horizon=max(1, int(round(seconds / 0.02))))
+    config = scenario(terrain, randomize=randomize)
+    config = replace(config, horizon=max(1, int(round(seconds / config.control_dt))))
     env = SpotMicroEnv(config=config, render_mode="rgb_array" if gif else None)
     policy = open_loop_policy()
     rows = []

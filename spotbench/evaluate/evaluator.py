@@ -10,6 +10,7 @@ policy meets the same terrains, physics draws and sensor noise.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from spotbench.envs.config import SENSING, TERRAINS, scenario_name
@@ -45,8 +46,6 @@ def run_evaluation(policy: Policy, out_dir: Path, terrain: str, sensing: str, ra
     _check(terrain, sensing, episodes)
     config = env_config_for(scenario_name(terrain, sensing), horizon)
     if not randomize:
-        from dataclasses import replace
-
         config = replace(config, randomize=False)
     env = SpotMicroEnv(config=config)
     try:

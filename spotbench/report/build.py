@@ -103,12 +103,10 @@ def write_report(study_dir: Path) -> Path:
     out = Path(study_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
     prov = _provenance(data)
-    figs = {
-        "fig2_learning_curves.png": figures.learning_curves(data, out / "fig2_learning_curves.png", prov),
-        "fig3_slip_fall.png": figures.slip_and_falls(data, out / "fig3_slip_fall.png", prov),
-        "fig4_energy_smoothness.png": figures.energy_and_smoothness(data, out / "fig4_energy_smoothness.png", prov),
-        "fig5_terrain.png": figures.terrain_performance(data, out / "fig5_terrain.png", prov),
-    }
+    figures.learning_curves(data, out / "fig2_learning_curves.png", prov)
+    figures.slip_and_falls(data, out / "fig3_slip_fall.png", prov)
+    figures.energy_and_smoothness(data, out / "fig4_energy_smoothness.png", prov)
+    figures.terrain_performance(data, out / "fig5_terrain.png", prov)
     lines = [f"# spotbench study report: `{data.spec['preset']}`", ""]
     lines += ["## Set-up", "", f"- {prov}."]
     if data.wall_s is not None:
@@ -175,5 +173,4 @@ def write_report(study_dir: Path) -> Path:
     lines.append(f"| ARS converges fastest | ARS fastest in all panels of Fig. 2 | mean evaluation return over the curve: {conv_text} | {'consistent' if conv and max(conv, key=lambda t: iqm(t[1]))[0] == 'ars' else 'not consistent'} (descriptive) |")
     lines += ["", f"*{prov}.*", ""]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
-    assert all(p.is_file() for p in figs.values())
     return out / "report.md"

@@ -109,14 +109,9 @@ class ServoBank:
         """Advance the servo clock by one physics step."""
         self._step += 1
 
-    def update(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
-        """The chip's update: new duty torques from joint positions and speeds (held until the
-        next update)."""
-        return self.update_from_states(zip(q, qd))
-
     def update_from_states(self, states: Iterable[Sequence[float]]) -> list[float]:
-        """`update` from rows that start (position, speed, ...), as PyBullet's getJointStates
-        returns them. A plain loop over the 12 joints: at this size it beats numpy, whose
+        """The chip's update: new duty torques, held until the next update, from rows that start
+        (position, speed, ...), as PyBullet's getJointStates returns them. A plain loop over the 12 joints: at this size it beats numpy, whose
         per-call overhead dominates, and it runs hundreds of times per simulated second."""
         pending = self._pending
         while pending and pending[0][0] <= self._step:
