@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spotbench.sim.terrain import TerrainConfig
-from spotbench.sim.world import PhysicsConfig, World
+from spotbench.sim.config import PhysicsConfig, TerrainConfig
+from spotbench.sim.world import World
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import spotbench  # noqa: F401  (registers the environment)
 from spotbench.envs.config import scenario
 from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv, observation_dim
 from spotbench.envs.rollout import open_loop_policy, run_episode
-from spotbench.sim.world import PhysicsConfig
+from spotbench.sim.config import PhysicsConfig
 
 SCENARIOS = [(t, c) for t in ("flat", "rough") for c in (True, False)]
 

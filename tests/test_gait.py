@@ -42,7 +42,25 @@ def test_swing_lifts_to_the_clearance_and_spans_the_stride():
     cfg = gait.config
     assert path[:, 2].max() == pytest.approx(cfg.clearance, rel=1e-3)
     np.testing.assert_allclose(path[0], [-cfg.stride / 2, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(path[-1], [cfg.stride / 2, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(path[-1], [cfg.stride / 2, 0, 0], atol=1e-9)
+
+
+def _foot_at(gait: BezierGait, phase: float) -> np.ndarray:
+    gait.phase = phase % 1.0
+    return gait.foot_targets(ZERO)[0] - spec.stand_foot_position(0)
+
+
+def test_swing_meets_stance_with_matching_velocity():
+    """C1 at lift-off, apex and touch-down: the one-sided phase derivatives agree."""
+    gait = _gait()
+    sf, h = gait.config.swing_fraction, 1e-6
+    for joint in (0.0, sf / 2, sf):
+        before = (_foot_at(gait, joint - h) - _foot_at(gait, joint - 2 * h)) / h
+        after = (_foot_at(gait, joint + 2 * h) - _foot_at(gait, joint + h)) / h
+        np.testing.assert_allclose(before, after, atol=1e-3 * gait.config.stride)
+    stance_speed = (_foot_at(gait, 0.75 + h) - _foot_at(gait, 0.75)) / h
+    lift_speed = (_foot_at(gait, 2 * h) - _foot_at(gait, h)) / h
+    np.testing.assert_allclose(lift_speed, stance_speed, atol=1e-3 * gait.config.stride)
 
 
 def test_stance_sweeps_back_along_the_ground():

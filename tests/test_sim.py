@@ -10,7 +10,7 @@ import pytest
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.robot import kinematics, spec
 from spotbench.sim.sensors import Imu, NoiseConfig, roll_pitch
-from spotbench.sim.terrain import TerrainConfig
+from spotbench.sim.config import TerrainConfig
 
 HIP = 1  # FL hip pitch, index in the 12 joints
 

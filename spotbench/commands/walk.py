@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from spotbench.envs.config import scenario
-from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv
+from spotbench.envs.config import REWARD_TERMS
+from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
 

@@ -12,32 +12,47 @@ Where the paper is silent:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 from spotbench.gait.bezier import GaitConfig
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
-from spotbench.sim.terrain import TerrainConfig
-from spotbench.sim.world import PhysicsConfig
+from spotbench.sim.config import PhysicsConfig, TerrainConfig
+
+
+def _term(weight: float, metric: str, sign: float) -> Any:
+    """A reward term: weight x sign x the step metric it scales (see spot_env.step_metrics)."""
+    return field(default=weight, metadata={"metric": metric, "sign": sign})
 
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of eq. 5 (per control step).
+    """Weights of eq. 5 (per control step). Each field is one term of the reward and of
+    `info["reward_terms"]`: its metadata names the step metric it scales and the term's sign, so
+    adding a term is one line here.
 
     forward 2.0 makes a good 0.25 m/s walk worth ~0.5 per step. The penalties are sized against
-    what the open-loop trot produces (measured by `spotbench walk`): posture ~0.05 rad -> 0.05,
-    smoothness Sum qdd^2 ~ 4e4 rad^2/s^4 -> 0.04, slip ~0.1 m/s -> 0.05; none outweighs the
-    forward term for that gait. energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per
-    step. The fall penalty equals ~40 steps of good walking: large enough that falling never pays.
+    what the open-loop trot produces (measured by `spotbench walk`, README): posture
+    |roll|+|pitch| ~0.09 rad -> 0.09 per step, smoothness Sum qdd^2 ~5e4 rad^2/s^4 -> 0.05, slip
+    (contact-point speed summed over stance feet) ~0.1 m/s -> 0.05; none outweighs the forward
+    term for that gait. energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per step. The
+    fall penalty equals ~40 steps of good walking: large enough that falling never pays.
     """
 
-    forward: float = 2.0
-    posture: float = 1.0
-    smoothness: float = 1e-6
-    energy: float = 0.01
-    slip: float = 0.5
-    fall: float = 20.0
+    forward: float = _term(2.0, "forward_velocity", +1.0)
+    posture: float = _term(1.0, "tilt", -1.0)
+    smoothness: float = _term(1e-6, "joint_acc_sq", -1.0)
+    energy: float = _term(0.01, "action_sq", -1.0)
+    slip: float = _term(0.5, "slip_speed", -1.0)
+    fall: float = _term(20.0, "terminated", -1.0)
+
+    def terms(self, metrics: dict[str, float]) -> dict[str, float]:
+        """Each term's value for one step's metrics."""
+        return {f.name: f.metadata["sign"] * getattr(self, f.name) * metrics[f.metadata["metric"]] for f in fields(self)}
+
+
+REWARD_TERMS: tuple[str, ...] = tuple(f.name for f in fields(RewardWeights))
 
 
 @dataclass(frozen=True)

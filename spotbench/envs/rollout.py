@@ -8,7 +8,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv
+from spotbench.envs.config import REWARD_TERMS
+from spotbench.envs.spot_env import SpotMicroEnv
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """Observation -> action; deterministic for evaluation."""

@@ -12,25 +12,25 @@ non-finite value raises ValueError naming its index.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pybullet as pb
 
-from spotbench.envs.config import EnvConfig, scenario
+from spotbench.envs.config import REWARD_TERMS, EnvConfig, RewardWeights, TerminationConfig, scenario
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
-from spotbench.sim.world import World
+from spotbench.sim.world import RobotState, World
 
 IMU_DIM = 8
 PAPER_OBS_DIM = IMU_DIM + 2 * NUM_LEGS
 """Table 1's 16: IMU (8), leg phases (4), foot contacts (4)."""
 NOMINAL_FOOT_FRICTION = 1.0
-REWARD_TERMS = ("forward", "posture", "smoothness", "energy", "slip", "fall")
 _STAND_FEET_XY = [(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet())]
 """Where the feet stand at the spawn point: the spawn height clears the ground under them."""
 
@@ -60,8 +60,62 @@ def observation_bounds(contact_sensing: bool, joint_observations: bool) -> tuple
     return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
 
+@dataclass(frozen=True)
+class StepContext:
+    """What a step's metrics need besides the new state: the previous state, the action and
+    where the episode started."""
+
+    previous: RobotState
+    action: np.ndarray
+    dt: float
+    start_x: float
+    ground_height: float
+    """Ground height under the base now."""
+    servo_work: float
+    """Mechanical energy the servos delivered during the step (J)."""
+
+
+def step_metrics(state: RobotState, ctx: StepContext) -> dict[str, float]:
+    """The raw per-step quantities behind the reward terms and the paper's metrics."""
+    roll, pitch = roll_pitch(state.rotation)
+    qdd = (state.joint_speeds - ctx.previous.joint_speeds) / ctx.dt
+    a = ctx.action
+    return {
+        "forward_velocity": float(state.position[0] - ctx.previous.position[0]) / ctx.dt,
+        "roll": roll,
+        "pitch": pitch,
+        "tilt": abs(roll) + abs(pitch),
+        "joint_acc_sq": float(qdd @ qdd),
+        "action_sq": float(a @ a),
+        "slip_speed": float(state.foot_slip.sum()),
+        "stance_feet": int(state.foot_contact.sum()),
+        "mech_power": ctx.servo_work / ctx.dt,
+        "distance": float(state.position[0]) - ctx.start_x,
+        "height": float(state.position[2]) - ctx.ground_height,
+    }
+
+
+def has_fallen(state: RobotState, metrics: dict[str, float], t: TerminationConfig) -> bool:
+    """Tilt or body height past its threshold, or the body touching the ground."""
+    tilted = abs(metrics["roll"]) > t.max_tilt or abs(metrics["pitch"]) > t.max_tilt
+    return bool(state.body_contact or tilted or metrics["height"] < t.min_height)
+
+
+def joint_limit_violated(state: RobotState, t: TerminationConfig) -> bool:
+    """A joint more than the margin past its limit."""
+    q = state.joint_angles
+    return bool(np.any(q < spec.JOINT_LIMITS_LOWER - t.joint_margin) or np.any(q > spec.JOINT_LIMITS_UPPER + t.joint_margin))
+
+
+def _info(terms: dict[str, float], metrics: dict[str, float], fell: bool, joint_violation: bool) -> dict[str, Any]:
+    return {"reward_terms": terms, "metrics": metrics, "fell": fell, "joint_violation": joint_violation}
+
+
 class SpotMicroEnv(gym.Env):
-    """SpotMicro trotting forward (+x) under a policy that modulates a Bezier gait."""
+    """SpotMicro trotting forward (+x) under a policy that modulates a Bezier gait.
+
+    Configure it one way: either the scenario keywords (terrain, contact_sensing, randomize and
+    any EnvConfig field as a keyword), or a whole `config`, not both."""
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
@@ -76,11 +130,14 @@ class SpotMicroEnv(gym.Env):
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if config is not None and (overrides or (terrain, contact_sensing, randomize) != ("flat", True, True)):
+            raise ValueError("pass either config= or the scenario keywords (terrain, contact_sensing, randomize, ...), not both")
         self.config = config if config is not None else scenario(terrain, contact_sensing, randomize, **overrides)
         cfg = self.config
         self.render_mode = render_mode
         self.dt = cfg.control_dt
         """Control period in seconds (one env step)."""
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
         self.world = World(cfg.terrain, cfg.physics, gui=render_mode == "human")
         self.bullet = self.world.bullet
         self.robot = self.world.robot
@@ -92,8 +149,6 @@ class SpotMicroEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._draw = randomization.nominal_draw(self.world.nominal_masses, self.world.foot_links, spec.NOMINAL_BATTERY_VOLTAGE, NOMINAL_FOOT_FRICTION)
         self._steps = 0
-        self._lower = spec.JOINT_LIMITS_LOWER - cfg.termination.joint_margin
-        self._upper = spec.JOINT_LIMITS_UPPER + cfg.termination.joint_margin
 
     # --- introspection ----------------------------------------------------------------------
     def physics_params(self) -> dict[str, Any]:
@@ -104,7 +159,8 @@ class SpotMicroEnv(gym.Env):
     # --- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """New episode: new terrain heights and physics draw, robot at rest in the gait's first
-        pose. options: `orientation` (base quaternion x y z w) and `position` override the spawn."""
+        pose. options: `orientation` (base quaternion x y z w) and `position` override the spawn.
+        The info has the same keys as a step's, with zero reward terms."""
         super().reset(seed=seed)
         rng, cfg, world = self.np_random, self.config, self.world
         world.terrain.regenerate(rng)
@@ -112,8 +168,8 @@ class SpotMicroEnv(gym.Env):
             self._draw = randomization.draw(cfg.randomization, rng, world.nominal_masses, world.foot_links)
         world.apply_physics(self._draw)
         self.gait.reset()
-        self._action = np.zeros(ACTION_DIM)
-        angles = legs_ik(self.gait.foot_targets(self._action))
+        zero = np.zeros(ACTION_DIM)
+        angles = legs_ik(self.gait.foot_targets(zero))
         options = options or {}
         ground = max(world.terrain.height_at(x, y) for x, y in _STAND_FEET_XY)
         position = np.asarray(options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float)
@@ -121,12 +177,11 @@ class SpotMicroEnv(gym.Env):
         world.reset_robot(position, orientation, angles)
         self.imu.reset(rng)
         self._steps = 0
-        self._lin_vel = np.zeros(3)
-        self._qd = np.zeros(spec.NUM_JOINTS)
-        self._x = float(position[0])
-        self._start_x = self._x
-        obs, _ = self._observe(np.zeros(3))
-        return obs, {}
+        self._state = world.state()
+        self._start_x = float(position[0])
+        obs = self._observe(self._state, np.zeros(3))
+        metrics = step_metrics(self._state, self._context(self._state, zero, 0.0))
+        return obs, _info(dict.fromkeys(REWARD_TERMS, 0.0), metrics, False, False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=float).reshape(-1)
@@ -136,82 +191,54 @@ class SpotMicroEnv(gym.Env):
             bad = int(np.flatnonzero(~np.isfinite(a))[0])
             raise ValueError(f"action[{bad}] is {a[bad]}: actions must be finite")
         a = np.clip(a, -1.0, 1.0)
-        cfg, world, w = self.config, self.world, self.config.reward
+        cfg, world = self.config, self.world
         self.gait.advance(self.dt, a)
-        world.servos.command(legs_ik(self.gait.foot_targets(a)))
+        world.command(legs_ik(self.gait.foot_targets(a)))
         work = world.step(cfg.substeps)
         self._steps += 1
-
-        pos, orn, lin, ang = world.base_state()
-        lin_acc = (lin - self._lin_vel) / self.dt
-        self._lin_vel = lin
-        obs, (roll, pitch, q, qd, contacts, body_hit) = self._observe(lin_acc, orn, ang)
-        qdd = (qd - self._qd) / self.dt
-        self._qd = qd
-        feet_v = world.foot_velocities()
-        slip = float(np.hypot(feet_v[contacts, 0], feet_v[contacts, 1]).sum())
-        v_x = (float(pos[0]) - self._x) / self.dt  # mean base velocity along +x over this step
-        self._x = float(pos[0])
-        metrics = {
-            "forward_velocity": v_x,
-            "roll": roll,
-            "pitch": pitch,
-            "joint_acc_sq": float(qdd @ qdd),
-            "action_sq": float(a @ a),
-            "slip_speed": slip,
-            "stance_feet": int(contacts.sum()),
-            "mech_power": work / self.dt,
-            "distance": self._x - self._start_x,
-            "height": float(pos[2]) - world.terrain.height_at(float(pos[0]), float(pos[1])),
-        }
-        t = cfg.termination
-        fell = body_hit or abs(roll) > t.max_tilt or abs(pitch) > t.max_tilt or metrics["height"] < t.min_height
-        joint_violation = bool(np.any(q < self._lower) or np.any(q > self._upper))
-        terminated = bool(fell or joint_violation)
-        terms = {
-            "forward": w.forward * v_x,
-            "posture": -w.posture * (abs(roll) + abs(pitch)),
-            "smoothness": -w.smoothness * metrics["joint_acc_sq"],
-            "energy": -w.energy * metrics["action_sq"],
-            "slip": -w.slip * slip,
-            "fall": -w.fall if terminated else 0.0,
-        }
+        previous, state = self._state, world.state()
+        self._state = state
+        metrics = step_metrics(state, self._context(previous, a, work))
+        fell = has_fallen(state, metrics, cfg.termination)
+        joint_violation = joint_limit_violated(state, cfg.termination)
+        terminated = fell or joint_violation
+        metrics["terminated"] = float(terminated)
+        terms = cfg.reward.terms(metrics)
         reward = float(sum(terms.values()))
         truncated = (not terminated) and self._steps >= cfg.horizon
-        info = {"reward_terms": terms, "metrics": metrics, "fell": bool(fell), "joint_violation": joint_violation}
-        return obs, reward, terminated, truncated, info
+        lin_acc = (state.linear_velocity - previous.linear_velocity) / self.dt
+        return self._observe(state, lin_acc), reward, terminated, truncated, _info(terms, metrics, fell, joint_violation)
 
-    def _observe(self, lin_acc: np.ndarray, orn: np.ndarray | None = None, ang: np.ndarray | None = None):
-        world, cfg, rng = self.world, self.config, self.np_random
-        if orn is None:
-            _, orn, _, ang = world.base_state()
-        rotation = world.rotation(orn)
-        q, qd = world.joint_state()
-        contacts, body_hit = world.ground_contacts()
-        imu = self.imu.read(rotation, ang, lin_acc, rng)
-        parts = [imu, self.gait.leg_phases]
+    def _context(self, previous: RobotState, action: np.ndarray, work: float) -> StepContext:
+        x, y = float(self._state.position[0]), float(self._state.position[1])
+        ground = self.world.terrain.height_at(x, y)
+        return StepContext(previous, action, self.dt, self._start_x, ground, work)
+
+    def _observe(self, state: RobotState, lin_acc: np.ndarray) -> np.ndarray:
+        """The sensor readings of `state`: IMU (noisy), gait phases, contact switches (noisy),
+        joint readings when configured; saturated at the sensors' full scale."""
+        cfg, rng = self.config, self.np_random
+        parts = [self.imu.read(state.rotation, state.angular_velocity, lin_acc, rng), self.gait.leg_phases]
         if cfg.contact_sensing:
-            parts.append(read_contacts(contacts, cfg.noise.contact_flip, rng))
+            parts.append(read_contacts(state.foot_contact, cfg.noise.contact_flip, rng))
         if cfg.joint_observations:
-            parts += [q, qd]
-        roll, pitch = roll_pitch(rotation)
+            parts += [state.joint_angles, state.joint_speeds]
         obs = np.concatenate(parts).astype(np.float32)
-        np.clip(obs, self._obs_low, self._obs_high, out=obs)  # sensors saturate at full scale
-        return obs, (roll, pitch, q, qd, contacts, body_hit)
+        np.clip(obs, self._obs_low, self._obs_high, out=obs)
+        return obs
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        pos, _, _, _ = self.world.base_state()
+        pos = self._state.position.tolist() if hasattr(self, "_state") else [0.0, 0.0, 0.0]
         c = self.world.client
         if self.render_mode == "human":
-            pb.resetDebugVisualizerCamera(0.8, 45, -25, list(pos), physicsClientId=c)
+            pb.resetDebugVisualizerCamera(0.8, 45, -25, pos, physicsClientId=c)
             return None
-        view = pb.computeViewMatrixFromYawPitchRoll(list(pos), 0.8, 60, -20, 0, 2, physicsClientId=c)
+        view = pb.computeViewMatrixFromYawPitchRoll(pos, 0.8, 60, -20, 0, 2, physicsClientId=c)
         proj = pb.computeProjectionMatrixFOV(60, 4 / 3, 0.05, 10.0, physicsClientId=c)
         _, _, rgba, _, _ = pb.getCameraImage(320, 240, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=c)
         return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
 
     def close(self) -> None:
         self.world.close()
-

@@ -2,9 +2,17 @@
 per-leg foot placement the policy modulates.
 
 Each leg has a cyclic phase phi in [0, 1), offset by the trot pattern (FL 0, FR 0.5, BL 0.5,
-BR 0). For phi below the swing fraction the foot follows the cubic Bezier of eq. 1 from lift-off
-(rear of the stride) to touch-down (front); otherwise it sweeps back along the ground, which pushes
-the body forward. Positions are offsets from the leg's neutral foot position in its hip frame.
+BR 0). For phi below the swing fraction the foot swings from lift-off (rear of the stride) to
+touch-down (front) along two cubic Beziers of eq. 1 that meet at the apex; otherwise it sweeps back
+along the ground at constant speed, which pushes the body forward. Positions are offsets from the
+leg's neutral foot position in its hip frame.
+
+The path is C1 in phase: the swing leaves the ground with the stance's backward speed and zero
+vertical speed, and touches down the same way. One cubic cannot do that (zero vertical speed at
+both ends leaves its height at zero), hence two per swing, still eq. 1 each (a deviation from one
+cubic for the whole swing, stated). The single cubic of the first version lifted off and touched
+down with zero horizontal speed against the stance's 0.32 m/s, and jumped 0.64 m/s vertically at
+lift-off: a joint-acceleration source built into the gait.
 
 The 14 action values, each in [-1, 1] and two-sided (prior art could only lower the clearance):
   [0]      step timing: phase rate x (1 + timing_range * a), i.e. the gait period shortens or
@@ -87,13 +95,20 @@ class BezierGait:
         """Phase of each leg in [0, 1)."""
         return (self.phase + TROT_OFFSETS) % 1.0
 
-    def swing_points(self, clearance: float) -> np.ndarray:
-        """Nominal control points (4, 3) of the swing, relative to the neutral foot: lift straight
-        up from the rear of the stride and come straight down at its front. The two inner points
-        sit at 4/3 of the clearance so that the curve's apex is exactly `clearance`."""
-        half = 0.5 * self.config.stride
-        lift = 4.0 / 3.0 * clearance
-        return np.array([[-half, 0.0, 0.0], [-half, 0.0, lift], [half, 0.0, lift], [half, 0.0, 0.0]])
+    def swing_segments(self, stride: float, clearance: float) -> tuple[tuple[tuple[float, float], ...], ...]:
+        """Control points (x, z) of the swing's two cubic Beziers, lift-off to apex and apex to
+        touch-down, relative to the neutral foot. Each segment spans half the swing, so a unit of
+        its parameter is swing_fraction/2 of phase; the end points' neighbours give the stance's
+        speed (stride/(1 - swing_fraction) per unit phase, backwards) and zero vertical speed;
+        at the apex, height `clearance` and a forward speed of the stride per unit parameter."""
+        sf = self.config.swing_fraction
+        half = 0.5 * stride
+        edge = stride * sf / (2.0 * (1.0 - sf)) / 3.0
+        """Third of the stance's backward travel per unit segment parameter."""
+        apex = 2.0 * half / 3.0
+        lift = ((-half, 0.0), (-half - edge, 0.0), (-apex, clearance), (0.0, clearance))
+        land = ((0.0, clearance), (apex, clearance), (half + edge, 0.0), (half, 0.0))
+        return lift, land
 
     def foot_targets(self, action: np.ndarray) -> np.ndarray:
         """Foot targets (4, 3) in the hip frames at the current phase for `action`. Scalar math
@@ -101,15 +116,17 @@ class BezierGait:
         cfg = self.config
         a = action.tolist() if isinstance(action, np.ndarray) else list(action)
         clearance = cfg.clearance * (1.0 + cfg.clearance_range * a[1])
-        (x0, _, z0), (x1, _, z1), (x2, _, z2), (x3, _, z3) = self.swing_points(clearance).tolist()
         stride = cfg.stride * self.stride_scale
+        segments = self.swing_segments(stride, clearance)
         half, swing_fraction = 0.5 * stride, cfg.swing_fraction
         rx, ry, rz = cfg.residual_range
         feet = []
         for leg, (phase, neutral) in enumerate(zip(self.leg_phases.tolist(), self._neutral_list)):
             if phase < swing_fraction:
-                s = phase / swing_fraction
-                dx, dz = cubic_bezier(x0, x1, x2, x3, s) * self.stride_scale, cubic_bezier(z0, z1, z2, z3, s)
+                s = 2.0 * phase / swing_fraction
+                (x0, z0), (x1, z1), (x2, z2), (x3, z3) = segments[0 if s < 1.0 else 1]
+                u = s if s < 1.0 else s - 1.0
+                dx, dz = cubic_bezier(x0, x1, x2, x3, u), cubic_bezier(z0, z1, z2, z3, u)
             else:
                 dx, dz = half - stride * (phase - swing_fraction) / (1.0 - swing_fraction), 0.0
             base = 2 + 3 * leg

@@ -9,15 +9,16 @@ an internal position loop. Per joint, with e the (delayed) position error and w 
     tau = tau_s(V) * u  -  (tau_s/w0 + b) * w        motor torque-speed line and viscous friction
     |tau_s(V) * u - (tau_s/w0) * w| <= tau_s(V)      current limit (checked at each chip update)
 
-tau_s and w0 scale linearly with the supply voltage V (a DC motor's stall torque and no-load speed
-both grow with V), so an emptier battery gives a weaker, slower servo; their ratio, the back-EMF
-damping, does not depend on V. The command reaches the servo after a transport delay.
+tau_s and w0 follow the datasheet's two-point line in the supply voltage V (see
+spotbench.robot.spec.ServoRating), so an emptier battery gives a weaker, slower servo. The command
+reaches the servo after a transport delay.
 
 Split of the work: the duty torque tau_s*u is computed here and held between chip updates; the
 velocity-proportional part, back-EMF plus the randomised viscous friction b, is PyBullet's joint
-damping, applied inside every physics step. That keeps the stiff back-EMF term (tau_s/w0 on the
-light lower leg is a 1.6 ms time constant) in the integrator, and the Python work per physics
-step small. This replaces what prior art did, PyBullet's POSITION_CONTROL with a 100 N·m force,
+damping, applied inside every physics step. PyBullet applies that damping explicitly, which is
+stable only while dt·lambda_max(M^-1 D) < 2; the motor's reflected rotor inertia (the armature,
+ServoRating.armature), which the world adds to each joint, keeps that product below 0.8 over the
+whole joint range and every randomisation draw, and gives the servo its mechanical bandwidth. This replaces what prior art did, PyBullet's POSITION_CONTROL with a 100 N·m force,
 which neither lags nor saturates.
 """
 
@@ -39,7 +40,6 @@ class ServoBank:
         self.rating = rating
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
-        self.physics_dt = physics_dt
         self.delay_steps = int(round(rating.delay / physics_dt))
         self.update_steps = max(1, int(round(rating.update_period / physics_dt)))
         """Physics steps per servo-chip update."""
@@ -67,7 +67,7 @@ class ServoBank:
     @property
     def back_emf_damping(self) -> float:
         """tau_s / w0 (N·m·s/rad): the motor's own speed-proportional torque loss."""
-        return self.rating.stall_torque / self.rating.no_load_speed
+        return self.stall_torque / self.no_load_speed
 
     @property
     def joint_damping(self) -> float:
@@ -77,11 +77,10 @@ class ServoBank:
     def set_supply(self, voltage: float, damping: float) -> None:
         """Set the battery voltage (V) feeding every servo and the joints' viscous damping
         (N·m·s/rad); both are drawn per episode by domain randomisation."""
-        scale = voltage / self.rating.rated_voltage
         self.voltage = float(voltage)
         self.damping = float(damping)
-        self.stall_torque = self.rating.stall_torque * scale
-        self.no_load_speed = self.rating.no_load_speed * scale
+        self.stall_torque = self.rating.stall_torque_at(voltage)
+        self.no_load_speed = self.rating.no_load_speed_at(voltage)
 
     def reset(self, target: np.ndarray) -> None:
         """Hold `target` from now on, with nothing in flight (start of an episode)."""
@@ -111,8 +110,9 @@ class ServoBank:
 
     def update_from_states(self, states: Iterable[Sequence[float]]) -> list[float]:
         """The chip's update: new duty torques, held until the next update, from rows that start
-        (position, speed, ...), as PyBullet's getJointStates returns them. A plain loop over the 12 joints: at this size it beats numpy, whose
-        per-call overhead dominates, and it runs hundreds of times per simulated second."""
+        (position, speed, ...), as PyBullet's getJointStates returns them. A plain loop over the 12
+        joints: at this size it beats numpy, whose per-call overhead dominates, and it runs
+        hundreds of times per simulated second."""
         pending = self._pending
         while pending and pending[0][0] <= self._step:
             self.target = pending.popleft()[1]

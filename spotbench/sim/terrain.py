@@ -7,37 +7,14 @@ The rough ground's shape is created once and its heights replaced in place at ea
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pybullet as pb
+
+from spotbench.sim.config import TerrainConfig
 
 GROUND_FRICTION = 1.0
 """The ground's lateral friction. PyBullet multiplies the two bodies' coefficients, so with 1.0 the
 foot's (randomised) coefficient is the contact's coefficient."""
-
-
-@dataclass(frozen=True)
-class TerrainConfig:
-    """What ground to build.
-
-    Rough defaults: heights uniform in [0, 3 cm] on a 6 cm grid. Neighbouring vertices differ by up
-    to 3 cm, close to the gait's 4 cm foot clearance: hard, yet the open-loop gait still makes
-    progress over it (its rough-terrain baseline is measured in the README).
-    """
-
-    kind: str = "flat"
-    amplitude: float = 0.03
-    cell_size: float = 0.06
-    length: float = 10.0
-    """Along x (m); the robot starts 2 m from the rear edge, so 8 m of ground lie ahead."""
-    width: float = 3.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("flat", "rough"):
-            raise ValueError(f"terrain must be 'flat' or 'rough', got {self.kind!r}")
-        if not (self.amplitude >= 0.0 and self.cell_size > 0.0 and self.length > 0.0 and self.width > 0.0):
-            raise ValueError(f"rough terrain needs amplitude >= 0 and positive sizes, got {self}")
 
 
 class Terrain:

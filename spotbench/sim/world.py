@@ -1,13 +1,15 @@
 """One PyBullet world: its own client, the ground, the SpotMicro and its servos.
 
 Many worlds coexist in one process (each has its own physics client), which is what vectorised
-environments need. The world steps physics with the servo model in the loop: every physics step
-it reads the joints, computes servo torques and applies them (TORQUE_CONTROL), so the robot lags
-and saturates as a servo-driven robot does.
+environments need. The world steps physics with the servo model in the loop: at every servo-chip
+update it reads the joints and computes servo torques, applied every physics step
+(TORQUE_CONTROL), so the robot lags and saturates as a servo-driven robot does. Once per control
+step it reads everything the environment needs in one `RobotState`.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,24 +18,39 @@ from pybullet_utils import bullet_client
 
 from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH
+from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.quiet import silent_stdout
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
-from spotbench.sim.terrain import Terrain, TerrainConfig
+from spotbench.sim.terrain import Terrain
+
+_PARKING = [0.0, 0.0, 1.0e3]
+"""Far above any ground: where a reset moves the robot first, so that PyBullet drops its contact
+manifolds (and their warm-start impulses) before the robot is placed for the new episode."""
 
 
 @dataclass(frozen=True)
-class PhysicsConfig:
-    """Physics integration. 1 kHz: the servo's back-EMF damping on the light lower leg
-    (tau_s/w0 over ~4.5e-4 kg·m^2) needs dt well under 3 ms to integrate explicitly; the
-    convergence test compares the gait at this step and at a quarter of it."""
+class RobotState:
+    """Everything read from the simulator at one instant, in one pass (world frame unless said)."""
 
-    dt: float = 0.001
-    solver_iterations: int = 20
-
-    def __post_init__(self) -> None:
-        if not (0.0 < self.dt <= 0.01) or self.solver_iterations < 1:
-            raise ValueError(f"physics dt must be in (0, 0.01] s and solver iterations >= 1, got {self}")
+    position: np.ndarray
+    """Base position (3)."""
+    orientation: np.ndarray
+    """Base quaternion (x y z w)."""
+    rotation: np.ndarray
+    """Body-to-world rotation matrix (3, 3)."""
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    joint_angles: np.ndarray
+    """(12), leg-major."""
+    joint_speeds: np.ndarray
+    foot_contact: np.ndarray
+    """(4) bool: the foot presses on the ground (positive normal force)."""
+    foot_slip: np.ndarray
+    """(4) tangential speed of each pressing foot's contact point, v + w x r (m/s); 0 in the air.
+    A foot that rolls without sliding has none."""
+    body_contact: bool
+    """A link other than a foot touches the ground (a fall)."""
 
 
 class World:
@@ -47,42 +64,69 @@ class World:
         c = self.client
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setTimeStep(physics.dt, physicsClientId=c)
-        pb.setPhysicsEngineParameter(numSolverIterations=physics.solver_iterations, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            numSolverIterations=physics.solver_iterations, deterministicOverlappingPairs=1, physicsClientId=c
+        )
         self.terrain = Terrain(c, terrain)
         # URDF_USE_INERTIA_FROM_FILE: keep the inertias computed from the shapes in spec;
         # no URDF_USE_SELF_COLLISION: self-collision costs ~13x and the legs cannot reach each other.
         self.robot = pb.loadURDF(str(URDF_PATH), [0, 0, 0.3], flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
-        names = {pb.getJointInfo(self.robot, j, physicsClientId=c)[1].decode(): j for j in range(pb.getNumJoints(self.robot, physicsClientId=c))}
+        count = pb.getNumJoints(self.robot, physicsClientId=c)
+        names = {pb.getJointInfo(self.robot, j, physicsClientId=c)[1].decode(): j for j in range(count)}
         self.joint_ids = [names[f"{leg}_{kind}"] for leg in spec.LEG_NAMES for kind in spec.JOINT_KINDS]
         self.foot_links = [names[f"{leg}_foot_fixed"] for leg in spec.LEG_NAMES]
         self.links = [-1] + sorted(names.values())
         self.nominal_masses = {link: pb.getDynamicsInfo(self.robot, link, physicsClientId=c)[0] for link in self.links}
         self.nominal_inertia = {link: pb.getDynamicsInfo(self.robot, link, physicsClientId=c)[2] for link in self.links}
+        self._armature_axis = {
+            joint: spec.JOINT_AXES[i % spec.JOINTS_PER_LEG] for i, joint in enumerate(self.joint_ids)
+        }
+        """Joint (= child link) index -> axis index of the servo's armature on that link."""
         # Disable PyBullet's default velocity motors: the servo model alone drives the joints.
-        pb.setJointMotorControlArray(self.robot, self.joint_ids, pb.VELOCITY_CONTROL, forces=[0.0] * spec.NUM_JOINTS, physicsClientId=c)
+        pb.setJointMotorControlArray(
+            self.robot, self.joint_ids, pb.VELOCITY_CONTROL, forces=[0.0] * spec.NUM_JOINTS, physicsClientId=c
+        )
         for link in self.links:
             pb.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         self.servos = ServoBank(spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt)
+        self._set_inertias({})
         self.set_supply(spec.NOMINAL_BATTERY_VOLTAGE, 0.0)
-        self._torque_mode = pb.TORQUE_CONTROL
-        self.torque_log: list[list[float]] | None = None
+        self._foot_index = {link: i for i, link in enumerate(self.foot_links)}
+        self.physics_time = 0.0
+        """Wall-clock seconds spent inside PyBullet's stepSimulation: the honest denominator of
+        the environment's overhead (spotbench.envs.benchmark)."""
 
     @property
     def last_torque(self) -> np.ndarray:
         """Total servo torques (12) at the last servo-chip update."""
         return np.array(self.servos.torque)
 
-    # --- state ------------------------------------------------------------------------------
+    # --- physical parameters ----------------------------------------------------------------
     def apply_physics(self, draw: PhysicsDraw) -> None:
         """Write an episode's physical parameters into PyBullet and the servos."""
         c = self.client
         for link, mass in draw.link_masses.items():
-            scale = draw.inertia_scale.get(link, 1.0)
-            inertia = [v * scale for v in self.nominal_inertia[link]]
-            pb.changeDynamics(self.robot, link, mass=mass, localInertiaDiagonal=inertia, physicsClientId=c)
+            pb.changeDynamics(self.robot, link, mass=mass, physicsClientId=c)
+        self._set_inertias(draw.inertia_scale)
         for link, mu in draw.foot_friction.items():
             pb.changeDynamics(self.robot, link, lateralFriction=mu, physicsClientId=c)
         self.set_supply(draw.battery_voltage, draw.motor_damping)
+
+    def _set_inertias(self, scale: dict[int, float]) -> None:
+        """Link inertias, scaled with their masses, plus each servo's armature on its joint's
+        child link: J about the joint axis and J about the link's z axis (a physical inertia
+        needs its two smaller moments to sum to at least the largest, and z is the leg's long
+        axis). PyBullet has no joint armature. Carried by the child link, the rotor's inertia
+        also turns with the body, which a real rotor behind a ~200:1 gear does not: the
+        whole-robot inertia grows (docs/simulator.md gives the numbers)."""
+        armature = spec.SERVO.armature
+        for link in self.links:
+            inertia = [v * scale.get(link, 1.0) for v in self.nominal_inertia[link]]
+            axis = self._armature_axis.get(link)
+            if axis is not None:
+                inertia[axis] += armature
+                inertia[2] += armature
+            pb.changeDynamics(self.robot, link, localInertiaDiagonal=inertia, physicsClientId=self.client)
 
     def set_supply(self, voltage: float, damping: float) -> None:
         """Battery voltage and viscous damping into the servo model and PyBullet's joint damping."""
@@ -90,52 +134,78 @@ class World:
         for joint in self.joint_ids:
             pb.changeDynamics(self.robot, joint, jointDamping=self.servos.joint_damping, physicsClientId=self.client)
 
+    # --- state ------------------------------------------------------------------------------
     def reset_robot(self, position: np.ndarray, orientation: np.ndarray, joint_angles: np.ndarray) -> None:
-        """Teleport the robot, at rest, with the servos holding `joint_angles`."""
+        """Teleport the robot, at rest, with the servos holding `joint_angles`. The episode that
+        follows depends on nothing that ran before: the robot is first lifted clear of the ground
+        so that PyBullet discards its contact manifolds, whose cached impulses warm-start the
+        solver (on a height field they otherwise carry one episode into the next)."""
         c = self.client
+        pb.resetBasePositionAndOrientation(self.robot, _PARKING, [0, 0, 0, 1], physicsClientId=c)
+        pb.performCollisionDetection(physicsClientId=c)
         pb.resetBasePositionAndOrientation(self.robot, list(position), list(orientation), physicsClientId=c)
         pb.resetBaseVelocity(self.robot, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         for joint, angle in zip(self.joint_ids, joint_angles):
             pb.resetJointState(self.robot, joint, float(angle), 0.0, physicsClientId=c)
         self.servos.reset(joint_angles)
         # Contact points are those of the last collision pass: refresh them for the new pose, or
-        # the first observation of an episode would report the previous episode's contacts.
+        # the first observation of an episode would report no contacts.
         pb.performCollisionDetection(physicsClientId=c)
 
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Joint positions and speeds (12 each, leg-major)."""
-        states = pb.getJointStates(self.robot, self.joint_ids, physicsClientId=self.client)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    def state(self) -> RobotState:
+        """One reading of base, joints and ground contacts."""
+        c, robot = self.client, self.robot
+        pos, orn = pb.getBasePositionAndOrientation(robot, physicsClientId=c)
+        lin, ang = pb.getBaseVelocity(robot, physicsClientId=c)
+        joints = pb.getJointStates(robot, self.joint_ids, physicsClientId=c)
+        contact, slip, body_hit = self._contacts()
+        return RobotState(
+            position=np.array(pos),
+            orientation=np.array(orn),
+            rotation=np.array(pb.getMatrixFromQuaternion(orn, physicsClientId=c)).reshape(3, 3),
+            linear_velocity=np.array(lin),
+            angular_velocity=np.array(ang),
+            joint_angles=np.array([s[0] for s in joints]),
+            joint_speeds=np.array([s[1] for s in joints]),
+            foot_contact=contact,
+            foot_slip=slip,
+            body_contact=body_hit,
+        )
 
-    def base_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Base position, orientation quaternion (x y z w), linear and angular velocity (world)."""
+    def _contacts(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Feet pressing on the ground, their contact points' tangential speeds, and whether any
+        non-foot link touches the ground. A foot's contact counts only with positive normal force
+        (PyBullet also reports points within its contact margin that carry none); where a foot has
+        several points (a height field's triangles), the one carrying the most force is used."""
         c = self.client
-        pos, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
-        lin, ang = pb.getBaseVelocity(self.robot, physicsClientId=c)
-        return np.array(pos), np.array(orn), np.array(lin), np.array(ang)
-
-    def rotation(self, orientation: np.ndarray) -> np.ndarray:
-        """Body-to-world rotation matrix of a quaternion."""
-        return np.array(pb.getMatrixFromQuaternion(list(orientation), physicsClientId=self.client)).reshape(3, 3)
-
-    def ground_contacts(self) -> tuple[np.ndarray, bool]:
-        """Which feet touch the ground (4 bools), and whether any non-foot link does (a fall)."""
-        points = pb.getContactPoints(bodyA=self.robot, bodyB=self.terrain.body, physicsClientId=self.client)
-        feet = np.zeros(len(self.foot_links), dtype=bool)
+        points = pb.getContactPoints(bodyA=self.robot, bodyB=self.terrain.body, physicsClientId=c)
+        n_feet = len(self.foot_links)
+        contact = np.zeros(n_feet, dtype=bool)
+        slip = np.zeros(n_feet)
         body_hit = False
-        foot_index = {link: i for i, link in enumerate(self.foot_links)}
+        best: dict[int, tuple] = {}
         for point in points:
-            i = foot_index.get(point[3])
+            i = self._foot_index.get(point[3])
             if i is None:
                 body_hit = body_hit or point[3] == -1
-            else:
-                feet[i] = True
-        return feet, body_hit
-
-    def foot_velocities(self) -> np.ndarray:
-        """World linear velocities (4, 3) of the foot centres."""
-        states = pb.getLinkStates(self.robot, self.foot_links, computeLinkVelocity=1, physicsClientId=self.client)
-        return np.array([s[6] for s in states])
+            elif point[9] > 0.0 and (i not in best or point[9] > best[i][9]):
+                best[i] = point
+        if best:
+            states = pb.getLinkStates(self.robot, self.foot_links, computeLinkVelocity=1, physicsClientId=c)
+            for i, point in best.items():
+                centre, v, w = states[i][0], states[i][6], states[i][7]
+                r = [point[5][k] - centre[k] for k in range(3)]
+                vc = [
+                    v[0] + w[1] * r[2] - w[2] * r[1],
+                    v[1] + w[2] * r[0] - w[0] * r[2],
+                    v[2] + w[0] * r[1] - w[1] * r[0],
+                ]
+                n = point[7]
+                along = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2]
+                tangential = [vc[k] - along * n[k] for k in range(3)]
+                contact[i] = True
+                slip[i] = (tangential[0] ** 2 + tangential[1] ** 2 + tangential[2] ** 2) ** 0.5
+        return contact, slip, body_hit
 
     def foot_positions(self) -> np.ndarray:
         """World positions (4, 3) of the foot centres."""
@@ -143,28 +213,32 @@ class World:
         return np.array([s[4] for s in states])
 
     # --- stepping ---------------------------------------------------------------------------
+    def command(self, joint_targets: np.ndarray) -> None:
+        """Send the servos new position targets (12, rad); they act after the servo's delay."""
+        self.servos.command(joint_targets)
+
     def step(self, substeps: int) -> float:
         """Advance `substeps` physics steps with the servos in the loop: at each servo-chip update
         the joints are read and new duty torques computed; every physics step the duty torques are
         applied (PyBullet clears applied torques after each step) and PyBullet adds the joint
         damping. Returns the mechanical energy the servos delivered, sum |tau * qd| * dt (J),
-        evaluated at the chip updates. While `torque_log` is a list, each physics step's applied
-        torques are appended to it (to replay the physics alone, see spotbench.envs.benchmark)."""
-        c, robot, joints, mode = self.client, self.robot, self.joint_ids, self._torque_mode
-        servos, record = self.servos, self.torque_log
-        get_states, set_motors, step = pb.getJointStates, pb.setJointMotorControlArray, pb.stepSimulation
+        evaluated at the chip updates. Time inside stepSimulation accumulates in physics_time."""
+        c, robot, joints, mode = self.client, self.robot, self.joint_ids, pb.TORQUE_CONTROL
+        servos = self.servos
+        get_states, set_motors, step, clock = pb.getJointStates, pb.setJointMotorControlArray, pb.stepSimulation, time.perf_counter
         hold = servos.update_steps * self.physics.dt
-        energy = 0.0
+        energy = physics = 0.0
         drive = servos.drive
         for _ in range(substeps):
             if servos.due():
                 drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
                 energy += servos.power * hold
-            if record is not None:
-                record.append(drive)
             set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
+            t0 = clock()
             step(physicsClientId=c)
+            physics += clock() - t0
             servos.tick()
+        self.physics_time += physics
         return energy
 
     def close(self) -> None:
