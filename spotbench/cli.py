@@ -58,10 +58,10 @@ def _bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print(f"{'terrain':8} {'env_steps_per_s':>16} {'physics_steps_per_s':>20} {'physics_limit_steps_per_s':>26} {'ratio':>6}")
+        print(f"{'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} {'physics limit':>14}")
         for r in rows:
-            print(f"{r['terrain']:8} {r['env_steps_per_s']:16.0f} {r['physics_steps_per_s']:20.0f} {r['physics_limit_steps_per_s']:26.0f} {r['ratio']:6.2f}")
-        print(f"(physics {rows[0]['substeps']} substeps per control step; limit = replayed physics steps/s / substeps)")
+            print(f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} {r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}")
+        print("(physics share: wall time inside stepSimulation, timed in the env; limit: env steps/s if Python cost nothing)")
     return 0
 
 
@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--json", action="store_true", help="print a JSON object")
     walk.set_defaults(func=_walk)
 
-    bench = sub.add_parser("bench", help="environment steps/s beside the raw physics rate of the same trajectory")
+    bench = sub.add_parser("bench", help="environment steps/s and the share of it spent in PyBullet's physics")
     bench.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=["flat", "rough"])
     bench.add_argument("--steps", type=_positive_int, default=3000, help="control steps timed per terrain")
     bench.add_argument("--json", action="store_true")

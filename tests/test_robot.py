@@ -81,3 +81,16 @@ def test_body_frame_foot_placement_round_trips():
 def test_robot_and_gait_layers_do_not_import_pybullet():
     code = "import sys, spotbench.robot.kinematics, spotbench.robot.urdf, spotbench.gait.bezier; assert 'pybullet' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_servo_follows_the_datasheets_two_voltage_points():
+    """DS3218MG: 19 kg·cm and 0.16 s/60° at 5 V, 21.5 kg·cm and 0.14 s/60° at 6.8 V; a full 2S
+    battery (8.4 V) extrapolates that line (+10 % torque over 6.8 V), not a proportional scaling."""
+    s = spec.SERVO
+    assert s.stall_torque_at(5.0) == pytest.approx(19.0 * 9.80665 / 100)
+    assert s.no_load_speed_at(5.0) == pytest.approx((np.pi / 3) / 0.16)
+    assert s.stall_torque_at(6.8) == pytest.approx(s.stall_torque)
+    assert s.stall_torque_at(8.4) == pytest.approx(2.326, abs=2e-3)
+    assert s.no_load_speed_at(8.4) == pytest.approx(8.31, abs=1e-2)
+    assert s.stall_torque_at(7.0) < s.stall_torque_at(8.4)
+    assert s.armature == pytest.approx(s.mechanical_time_constant * s.stall_torque / s.no_load_speed)

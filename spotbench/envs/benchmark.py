@@ -1,12 +1,9 @@
-"""Throughput of the environment against the physics it wraps.
+"""Throughput of the environment, and the share of it that is physics.
 
-The physics limit is measured on the very trajectory the environment produced. The environment
-runs the open-loop gait (randomisation on, resets included) while its world logs the torques it
-applies; a second, identical world (same seed: same terrain and physics draw) replays each chunk
-of those torques right after it was produced, with nothing but `setJointMotorControlArray` +
-`stepSimulation` per physics step. The replay visits the same contact states, so the two rates
-differ only by what the Python layer (servo chip, sensors, gait, IK, reward) costs. Timing the
-two in alternating chunks makes them share the machine's state (clock, cache, other load).
+The denominator is honest by construction: the world times every `stepSimulation` call it makes
+(World.physics_time), so the physics share is measured inside the very environment, on the very
+trajectory, with nothing replayed. The rest of the wall time is the Python layer: servo chip,
+sensors, gait, IK, reward, resets.
 """
 
 from __future__ import annotations
@@ -15,7 +12,6 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import pybullet as pb
 
 from spotbench.envs.spot_env import SpotMicroEnv
 
@@ -24,60 +20,38 @@ from spotbench.envs.spot_env import SpotMicroEnv
 class Throughput:
     terrain: str
     env_steps_per_s: float
-    physics_steps_per_s: float
-    substeps: int
+    physics_share: float
+    """Fraction of the env's wall time spent inside stepSimulation."""
+    control_dt: float
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.env_steps_per_s * self.control_dt
 
     @property
     def physics_limit_steps_per_s(self) -> float:
-        """Control steps per second if the physics were the only cost."""
-        return self.physics_steps_per_s / self.substeps
-
-    @property
-    def ratio(self) -> float:
-        return self.env_steps_per_s / self.physics_limit_steps_per_s
+        """Env steps/s if the Python layer cost nothing."""
+        return self.env_steps_per_s / self.physics_share
 
     def as_dict(self) -> dict:
-        return {**asdict(self), "physics_limit_steps_per_s": self.physics_limit_steps_per_s, "ratio": self.ratio}
+        return {**asdict(self), "real_time_factor": self.real_time_factor, "physics_limit_steps_per_s": self.physics_limit_steps_per_s}
 
 
-def measure(terrain: str, steps: int = 3000, seed: int = 0, chunk: int = 100) -> Throughput:
-    """Env steps/s and replayed physics steps/s of the same trajectory, timed in alternation."""
+def measure(terrain: str, steps: int = 3000, seed: int = 0) -> Throughput:
+    """Env steps/s of the open-loop gait with randomization on, resets included, and the share of
+    that time spent in PyBullet's stepSimulation."""
     env = SpotMicroEnv(terrain=terrain, randomize=True)
-    replay = SpotMicroEnv(terrain=terrain, randomize=True)
     try:
         action = np.zeros(env.action_space.shape)
         env.reset(seed=seed)
-        replay.reset(seed=seed)
-        w = replay.world
-        c, robot, joints, mode = w.client, w.robot, w.joint_ids, pb.TORQUE_CONTROL
-        env_time = physics_time = 0.0
-        physics_steps = 0
-        done = 0
-        while done < steps:
-            log: list[list[float]] = []
-            env.world.torque_log = log
-            t0 = time.perf_counter()
-            n = 0
-            ended = False
-            while n < chunk and not ended:
-                _, _, terminated, truncated, _ = env.step(action)
-                n += 1
-                ended = terminated or truncated
-            env_time += time.perf_counter() - t0
-            env.world.torque_log = None
-            t0 = time.perf_counter()
-            for tau in log:
-                pb.setJointMotorControlArray(robot, joints, mode, forces=tau, physicsClientId=c)
-                pb.stepSimulation(physicsClientId=c)
-            physics_time += time.perf_counter() - t0
-            physics_steps += len(log)
-            done += n
-            if ended:  # resets are part of the env's cost; the replay world follows untimed
-                t0 = time.perf_counter()
+        env.world.physics_time = 0.0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
                 env.reset()
-                env_time += time.perf_counter() - t0
-                replay.reset()
-        return Throughput(terrain, done / env_time, physics_steps / physics_time, env.config.substeps)
+        wall = time.perf_counter() - t0
+        return Throughput(terrain, steps / wall, env.world.physics_time / wall, env.dt)
     finally:
         env.close()
-        replay.close()

@@ -10,6 +10,7 @@ step it reads everything the environment needs in one `RobotState`.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +52,18 @@ class RobotState:
     A foot that rolls without sliding has none."""
     body_contact: bool
     """A link other than a foot touches the ground (a fall)."""
+
+
+def contact_slip_speed(centre: Sequence[float], velocity: Sequence[float], angular_velocity: Sequence[float], point: Sequence[float], normal: Sequence[float]) -> float:
+    """Tangential speed of a body's material point at `point` (world), for a body whose centre of
+    mass at `centre` moves with `velocity` and `angular_velocity`: |v_t| of v + w x r, r = point -
+    centre, with the component along the contact normal removed. A rolling foot's contact point
+    is at rest; its centre is not."""
+    v, w = velocity, angular_velocity
+    r = [point[k] - centre[k] for k in range(3)]
+    vc = [v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2], v[2] + w[0] * r[1] - w[1] * r[0]]
+    along = vc[0] * normal[0] + vc[1] * normal[1] + vc[2] * normal[2]
+    return sum((vc[k] - along * normal[k]) ** 2 for k in range(3)) ** 0.5
 
 
 class World:
@@ -193,18 +206,8 @@ class World:
         if best:
             states = pb.getLinkStates(self.robot, self.foot_links, computeLinkVelocity=1, physicsClientId=c)
             for i, point in best.items():
-                centre, v, w = states[i][0], states[i][6], states[i][7]
-                r = [point[5][k] - centre[k] for k in range(3)]
-                vc = [
-                    v[0] + w[1] * r[2] - w[2] * r[1],
-                    v[1] + w[2] * r[0] - w[0] * r[2],
-                    v[2] + w[0] * r[1] - w[1] * r[0],
-                ]
-                n = point[7]
-                along = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2]
-                tangential = [vc[k] - along * n[k] for k in range(3)]
                 contact[i] = True
-                slip[i] = (tangential[0] ** 2 + tangential[1] ** 2 + tangential[2] ** 2) ** 0.5
+                slip[i] = contact_slip_speed(states[i][0], states[i][6], states[i][7], point[5], point[7])
         return contact, slip, body_hit
 
     def foot_positions(self) -> np.ndarray:
