@@ -32,11 +32,11 @@ class RewardWeights:
     `info["reward_terms"]`: its metadata names the step metric it scales and the term's sign, so
     adding a term is one line here.
 
-    forward 2.0 makes a good 0.25 m/s walk worth ~0.5 per step. The penalties are sized against
-    what the open-loop trot produces (measured by `spotbench walk`, README): posture
-    |roll|+|pitch| ~0.09 rad -> 0.09 per step, smoothness Sum qdd^2 ~5e4 rad^2/s^4 -> 0.05, slip
-    (contact-point speed summed over stance feet) ~0.1 m/s -> 0.05; none outweighs the forward
-    term for that gait. energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per step. The
+    forward 2.0 makes a good 0.3 m/s walk worth ~0.6 per step. The penalties are sized against
+    what the open-loop trot produces on flat ground (`spotbench walk --episodes 10`, README):
+    posture |roll|+|pitch| ~0.06 rad -> 0.06 per step, smoothness Sum qdd^2 ~1e5 rad^2/s^4 ->
+    0.1, slip (contact-point speed summed over stance feet) ~0.03 m/s -> 0.016; none outweighs
+    the forward term for that gait (asserted in tests/test_env.py). energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per step. The
     fall penalty equals ~40 steps of good walking: large enough that falling never pays.
     """
 

@@ -3,7 +3,7 @@ built-in open-loop gait, in a chosen terrain, sensing and randomization, with pe
 written next to the run.
 
 Files: <dir>/eval/<terrain>-<sensing>-<randomized|nominal>.json with the episodes and their
-summary. Seeds are fixed (EVAL_SEED_BASE + i) and differ from the training curve's, so every
+summary. Seeds are fixed (spotbench.seeds.STUDY) and differ from the training curve's, so every
 policy meets the same terrains, physics draws and sensor noise.
 """
 
@@ -17,11 +17,11 @@ from spotbench.envs.config import SENSING, TERRAINS, scenario_name
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.seeds import STUDY, block
 from spotbench.train.policies import load_policy
 from spotbench.train.rundir import read_json, write_json
 from spotbench.train.runner import env_config_for
 
-EVAL_SEED_BASE = 3_000_000
 
 
 def condition_name(terrain: str, sensing: str, randomize: bool) -> str:
@@ -49,7 +49,7 @@ def run_evaluation(policy: Policy, out_dir: Path, terrain: str, sensing: str, ra
         config = replace(config, randomize=False)
     env = SpotMicroEnv(config=config)
     try:
-        episodes_out = evaluate_policy(env, policy, [EVAL_SEED_BASE + i for i in range(episodes)])
+        episodes_out = evaluate_policy(env, policy, block(STUDY, episodes))
     finally:
         env.close()
     path = eval_path(out_dir, terrain, sensing, randomize)

@@ -57,6 +57,8 @@ class SACParams:
     buffer_size: int = 1_000_000
     batch_size: int = 256
     checkpoint_every: int = 8192
+    normalize_observations: bool = True
+    """Not in Table 1 for SAC: the same observation filter as ARS, so all three see the same inputs."""
     learning_starts: int = 1000
     gradient_steps: int = 1
     initial_action_std: float = 0.2
@@ -78,6 +80,11 @@ class PPOParams:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     learning_rate: float = 3e-4
+    normalize_observations: bool = True
+    """Not in Table 1 for PPO: the same observation filter as ARS, so all three see the same inputs."""
+    normalize_rewards: bool = False
+    """Not in Table 1 for PPO: VecNormalize's return-scale reward normalization (RL Zoo's
+    `normalize: true` for PyBullet tasks)."""
     initial_action_std: float = 0.2
     """Not in Table 1. SB3's default, 1.0, drowns the gait: actions drawn with std 1 give returns of
     -500 to -1300 against +100 for the open-loop gait (smoothness and posture penalties), and after

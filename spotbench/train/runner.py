@@ -28,23 +28,28 @@ from spotbench.envs.config import EnvConfig, parse_scenario, scenario
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.seeds import LEARNING_CURVE
+from spotbench.seeds import block as seeds_block
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
 from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, algorithm_class, policy_from_model
 from spotbench.train.rundir import RunDir, read_json, write_json
 
-EVAL_SEED_BASE = 1_000_000
-"""Evaluation episodes use seeds EVAL_SEED_BASE + i: never a training seed."""
 DEFAULT_EVAL_POINTS = 20
 
 
-def env_config_for(scenario_id: str, horizon: int | None = None) -> EnvConfig:
-    """The environment every algorithm trains in for a scenario like 'flat-contact'."""
+def env_config_for(scenario_id: str, horizon: int | None = None, **overrides: Any) -> EnvConfig:
+    """The environment every algorithm trains in for a scenario like 'flat-contact'; keyword
+    overrides replace EnvConfig fields (for ablations: the same for every algorithm compared)."""
     try:
         terrain, sensing = parse_scenario(scenario_id)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    overrides: dict[str, Any] = {} if horizon is None else {"horizon": horizon}
-    return scenario(terrain, contact_sensing=sensing == "contact", randomize=True, **overrides)
+    if horizon is not None:
+        overrides["horizon"] = horizon
+    try:
+        return scenario(terrain, contact_sensing=sensing == "contact", randomize=True, **overrides)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"bad environment override {overrides}: {exc}") from None
 
 
 def _make_env(config: EnvConfig) -> SpotMicroEnv:
@@ -57,8 +62,12 @@ def _vec_env(config: EnvConfig, workers: int = 1) -> VecEnv:
     return SubprocVecEnv(factories, start_method="fork") if workers > 1 else DummyVecEnv(factories)
 
 
-def _normalized_env(config: EnvConfig) -> VecNormalize:
-    return VecNormalize(_vec_env(config), norm_obs=True, norm_reward=False)
+def _training_env(params: Any, config: EnvConfig, workers: int) -> VecEnv:
+    """The environments an algorithm collects from, wrapped in its normalization."""
+    norm_reward = bool(getattr(params, "normalize_rewards", False))
+    if params.normalize_observations or norm_reward:
+        return VecNormalize(_vec_env(config, workers), norm_obs=params.normalize_observations, norm_reward=norm_reward, gamma=getattr(params, "gamma", 0.99))
+    return _vec_env(config, workers)
 
 
 def versions() -> dict[str, str]:
@@ -86,13 +95,13 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
         from sb3_contrib import ARS
 
         p: ARSParams = params
-        env: VecEnv = _normalized_env(config) if p.normalize_observations else _vec_env(config)
+        env: VecEnv = _training_env(p, config, 1)
         model = ARS("LinearPolicy", env, n_delta=p.n_delta, n_top=p.n_top, learning_rate=p.learning_rate, delta_std=p.delta_std, zero_policy=p.zero_policy, **common)
     elif algo == "sac":
         from stable_baselines3 import SAC
 
         p2: SACParams = params
-        env = _vec_env(config)
+        env = _training_env(p2, config, 1)
         model = SAC(
             "MlpPolicy",
             env,
@@ -120,7 +129,7 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
         from stable_baselines3 import PPO
 
         p3: PPOParams = params
-        env = _vec_env(config, workers)
+        env = _training_env(p3, config, workers)
         model = PPO(
             "MlpPolicy",
             env,
@@ -140,10 +149,11 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
 def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
     ckpt = run.checkpoint
     cls = algorithm_class(algo)
-    if algo == "ars" and (ckpt / NORMALIZER_FILE).is_file():
-        env: VecEnv = VecNormalize.load(str(ckpt / NORMALIZER_FILE), _vec_env(config))
+    n_envs = workers if algo == "ppo" else 1
+    if (ckpt / NORMALIZER_FILE).is_file():
+        env: VecEnv = VecNormalize.load(str(ckpt / NORMALIZER_FILE), _vec_env(config, n_envs))
     else:
-        env = _vec_env(config, workers if algo == "ppo" else 1)
+        env = _vec_env(config, n_envs)
     try:
         model = cls.load(ckpt / MODEL_FILE, env=env, device="cpu", tensorboard_log=str(tensorboard) if tensorboard else None)
         if algo == "sac" and (ckpt / "replay_buffer.pkl").is_file():
@@ -262,6 +272,7 @@ def train(
     eval_episodes: int = 5,
     horizon: int | None = None,
     hyperparams: dict[str, Any] | None = None,
+    env_overrides: dict[str, Any] | None = None,
     resume: bool = False,
     force: bool = False,
     tensorboard: bool = False,
@@ -282,7 +293,7 @@ def train(
     eval_every = eval_every or max(1, total_steps // DEFAULT_EVAL_POINTS)
     if eval_every < 1:
         raise UsageError(f"eval interval must be positive, got {eval_every}")
-    config = env_config_for(scenario_id, horizon)
+    config = env_config_for(scenario_id, horizon, **(env_overrides or {}))
     params = params_for(algo, hyperparams)
     if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
         raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
@@ -305,7 +316,7 @@ def train(
         "total_steps": total_steps,
         "workers": workers,
         "eval_every": eval_every,
-        "eval_seeds": [EVAL_SEED_BASE + i for i in range(eval_episodes)],
+        "eval_seeds": seeds_block(LEARNING_CURVE, eval_episodes),
         "hyperparams": asdict(params),
         "env": asdict(config),
         "versions": versions(),
@@ -365,7 +376,7 @@ def train(
                 if algo == "ars" and workers > 1:
                     from sb3_contrib.common.vec_env import AsyncEval
 
-                    worker_env = partial(_normalized_env if params.normalize_observations else _vec_env, config)
+                    worker_env = partial(_training_env, params, config, 1)
                     async_eval = AsyncEval([worker_env] * workers, model.policy, start_method="fork")
                     async_eval.seed(seed)
                     learn_kwargs["async_eval"] = async_eval

@@ -1,0 +1,96 @@
+"""Candidate fixes for SAC and PPO, side by side at one budget, one training seed and the same
+held-out evaluation seeds, each paired with the open-loop gait:
+
+    python scripts/ablation.py --algo ppo --steps 100000 --out runs/ablation
+    python scripts/ablation.py --algo ppo --steps 100000 --only table1 low-std
+
+Writes <out>/<algo>-ablation.md (the table, with the command that produced it) and .json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from spotbench.evaluate.paired import open_loop_returns, paired_comparison
+from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.seeds import HELD_OUT, block
+from spotbench.train.policies import load_policy
+from spotbench.train.runner import env_config_for, train
+
+SCENARIO = "flat-contact"
+TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}
+"""The settings as they stood before this ablation (Table 1 plus an initial std of 0.2)."""
+CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
+    "ppo": {
+        "table1": (TABLE1, {}),
+        "obs-norm": ({"initial_action_std": 0.2}, {}),
+        "obs+reward-norm": ({"initial_action_std": 0.2, "normalize_rewards": True}, {}),
+        "low-std": ({"initial_action_std": 0.018, "normalize_rewards": True}, {}),
+        "low-std-no-reward-norm": ({"initial_action_std": 0.018}, {}),
+    },
+    "sac": {
+        "table1": (TABLE1, {}),
+        "obs-norm": ({"initial_action_std": 0.2}, {}),
+        "low-std": ({"initial_action_std": 0.02}, {}),
+    },
+}
+"""name -> (hyperparameter overrides, environment overrides) per algorithm; environment
+overrides apply to every algorithm of a comparison alike."""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", choices=sorted(CANDIDATES), required=True)
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--episodes", type=int, default=12, help="held-out paired evaluation episodes")
+    parser.add_argument("--only", nargs="+", default=None, help="candidate names to run")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("runs/ablation"))
+    args = parser.parse_args()
+    names = args.only or list(CANDIDATES[args.algo])
+    unknown = set(names) - set(CANDIDATES[args.algo])
+    if unknown:
+        parser.error(f"unknown candidates {sorted(unknown)}: known are {list(CANDIDATES[args.algo])}")
+    seeds = block(HELD_OUT, args.episodes)
+    results: dict[str, dict] = {}
+    for name in names:
+        hyper, env_over = CANDIDATES[args.algo][name]
+        run_dir = args.out / f"{args.algo}-{name}"
+        started = time.time()
+        train(args.algo, SCENARIO, 0, args.steps, run_dir, workers=args.workers, hyperparams=hyper, env_overrides=env_over, eval_every=args.steps // 5, resume=True, progress=False, threads=2 if args.algo == "sac" else 1)
+        env = SpotMicroEnv(config=env_config_for(SCENARIO, **env_over))
+        try:
+            result = paired_comparison(env, load_policy(run_dir), seeds, open_loop_returns(env, seeds))
+        finally:
+            env.close()
+        results[name] = {"hyperparams": hyper, "env": env_over, "seconds": time.time() - started, **result.as_dict()}
+        print(json.dumps({name: results[name]}), flush=True)
+    command = "python scripts/ablation.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    lines = [
+        f"# {args.algo.upper()} ablation: {args.steps} env steps, training seed 0, {args.episodes} held-out seeds ({SCENARIO})",
+        "",
+        f"Produced by `{command}`. Gain: policy return minus open-loop return, paired per seed; learned: gain > 2 SE.",
+        "",
+        "| candidate | settings | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) | at bounds | step change |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        settings = ", ".join(f"{k}={v}" for k, v in {**r["hyperparams"], **r["env"]}.items()) or "defaults"
+        lines.append(
+            f"| {name} | {settings} | {r['open_loop_return']:.1f} | {r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | "
+            f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | {r['mean_abs_action']:.3f} | {r['action_at_bounds']:.1%} | {r['action_change']:.3f} |"
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"{args.algo}-ablation.md").write_text("\n".join(lines) + "\n")
+    (args.out / f"{args.algo}-ablation.json").write_text(json.dumps(results, indent=2) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,23 @@
+"""Which seeds are for what: the one place that says it.
+
+Training uses the run's own seed (0, 1, ... in a study). Every evaluation draws its episodes from a
+block of seeds that no training run uses, one block per purpose, so that no two kinds of
+measurement share episodes by accident and none shares them with training:
+
+- LEARNING_CURVE: the evaluations during training (learning curves, checkpoints), and the
+  open-loop baseline each curve row carries;
+- HELD_OUT: final paired comparisons against the open-loop gait (scripts/learning_check.py,
+  scripts/ablation.py), never seen during training or by its curves;
+- STUDY: the study's post-training evaluation across scenarios (`spotbench evaluate`).
+"""
+
+from __future__ import annotations
+
+LEARNING_CURVE = 1_000_000
+HELD_OUT = 2_000_000
+STUDY = 3_000_000
+
+
+def block(base: int, episodes: int) -> list[int]:
+    """The first `episodes` seeds of a block."""
+    return [base + i for i in range(episodes)]
