@@ -119,7 +119,30 @@ def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
     run = train("ppo", "flat-contact", 0, 256, tmp_path / "done", workers=1, eval_episodes=1, horizon=20, hyperparams={"rollout_length": 128, "batch_size": 64}, progress=False)
     snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
     capsys.readouterr()
-    assert main(["train", "--algo", "ppo", "--steps", "256", "--out", str(run), "--horizon", "20"]) == 2
+    same = ["--set", "rollout_length=128", "--set", "batch_size=64", "--workers", "1", "--eval-episodes", "1"]
+    assert main(["train", "--algo", "ppo", "--steps", "256", "--out", str(run), "--horizon", "20", *same]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "finished run" in err[0]
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == snapshot
+
+
+def test_resume_refuses_a_run_of_another_spec_before_touching_it(tmp_path, capsys):
+    """A finished ARS run is not a finished SAC run: --resume with another algorithm, seed or
+    budget is refused with one line, and nothing in the directory changes."""
+    overrides, steps = SMALL["ars"]
+    run = train("ars", "flat-contact", 0, steps, tmp_path / "ars", workers=1, eval_episodes=1, horizon=50, hyperparams=overrides, progress=False)
+    snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    base = ["train", "--out", str(run), "--horizon", "50", "--eval-episodes", "1", "--resume", "--no-progress"]
+    ars = ["--algo", "ars", "--set", "n_delta=4", "--set", "n_top=2", "--steps", str(steps)]
+    for changed in (["--algo", "sac", "--steps", str(steps)], [*ars, "--seed", "7"], [*ars[:-1], str(2 * steps)], [*ars, "--terrain", "rough"]):
+        assert main([*base, *changed]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "different" in err[0], err
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == snapshot
+    assert main([*base, *ars]) == 0  # the same spec is accepted as finished
+
+
+def test_invalid_threads_are_refused_before_anything_is_written(tmp_path):
+    assert main(["train", "--algo", "ppo", "--threads", "0", "--out", str(tmp_path / "t")]) == 2
+    assert not (tmp_path / "t").exists()

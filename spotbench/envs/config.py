@@ -45,6 +45,8 @@ class RewardWeights:
     smoothness: float = _term(1e-6, "joint_acc_sq", -1.0)
     energy: float = _term(0.01, "action_sq", -1.0)
     slip: float = _term(0.5, "slip_speed", -1.0)
+    action_rate: float = _term(0.0, "action_change_sq", -1.0)
+    """Not in eq. 5 (0 by default): Sum (a_t - a_(t-1))^2, legged_gym's action-rate penalty."""
     fall: float = _term(20.0, "terminated", -1.0)
 
     def terms(self, metrics: dict[str, float]) -> dict[str, float]:
@@ -76,6 +78,10 @@ class EnvConfig:
     joint_observations: bool = False
     """Deviation from Table 1, off by default: append 12 joint angles and 12 joint speeds (as read
     by servos with position feedback) to the paper's 16 values."""
+    last_action_observation: bool = False
+    """Deviation from Table 1, off by default: append the previous step's 14 action values (after
+    clipping). Eq. 5 charges joint acceleration, which the paper's 16 values cannot predict; the
+    previous action lets a critic see what a change of action will cost."""
     control_dt: float = 0.02
     horizon: int = 500
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)

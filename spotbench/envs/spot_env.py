@@ -6,6 +6,7 @@ Observation (float32), in this order:
   leg phases FL FR BL BR in [0, 1)        the gait generator's clock                 (4)
   foot contacts FL FR BL BR (0/1)         switches, noisy; absent without contact    (4)
   [joint angles (12), joint speeds (12)]  only with joint_observations (a deviation)
+  [previous action (14)]                  only with last_action_observation (a deviation)
 Action: Box(-1, 1, (14,)), see spotbench.gait.bezier. Out-of-range values are clipped; a
 non-finite value raises ValueError naming its index.
 """
@@ -35,9 +36,9 @@ _STAND_FEET_XY = [(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet())]
 """Where the feet stand at the spawn point: the spawn height clears the ground under them."""
 
 
-def observation_dim(contact_sensing: bool, joint_observations: bool) -> int:
+def observation_dim(contact_sensing: bool, joint_observations: bool, last_action: bool = False) -> int:
     """Length of the observation vector for a sensing configuration."""
-    return PAPER_OBS_DIM - (0 if contact_sensing else NUM_LEGS) + (2 * spec.NUM_JOINTS if joint_observations else 0)
+    return len(observation_bounds(contact_sensing, joint_observations, last_action)[0])
 
 
 GYRO_FULL_SCALE = np.radians(2000.0)
@@ -46,7 +47,7 @@ ACCEL_FULL_SCALE = 16 * 9.81
 JOINT_SPEED_FULL_SCALE = 100.0
 
 
-def observation_bounds(contact_sensing: bool, joint_observations: bool) -> tuple[np.ndarray, np.ndarray]:
+def observation_bounds(contact_sensing: bool, joint_observations: bool, last_action: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Per-value bounds of the observation: the sensors' full-scale ranges."""
     high = [np.pi, np.pi / 2] + [GYRO_FULL_SCALE] * 3 + [ACCEL_FULL_SCALE] * 3
     low = [-v for v in high] + [0.0] * NUM_LEGS
@@ -57,6 +58,9 @@ def observation_bounds(contact_sensing: bool, joint_observations: bool) -> tuple
     if joint_observations:
         low += list(spec.JOINT_LIMITS_LOWER - np.pi) + [-JOINT_SPEED_FULL_SCALE] * spec.NUM_JOINTS
         high += list(spec.JOINT_LIMITS_UPPER + np.pi) + [JOINT_SPEED_FULL_SCALE] * spec.NUM_JOINTS
+    if last_action:
+        low += [-1.0] * ACTION_DIM
+        high += [1.0] * ACTION_DIM
     return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
 
@@ -143,7 +147,7 @@ class SpotMicroEnv(gym.Env):
         self.robot = self.world.robot
         self.gait = BezierGait(cfg.gait)
         self.imu = Imu(cfg.noise)
-        low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations)
+        low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations, cfg.last_action_observation)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
@@ -176,11 +180,13 @@ class SpotMicroEnv(gym.Env):
         orientation = np.asarray(options.get("orientation", [0.0, 0.0, 0.0, 1.0]), dtype=float)
         world.reset_robot(position, orientation, angles)
         self.imu.reset(rng)
+        self._action = zero
         self._steps = 0
         self._state = world.state()
         self._start_x = float(position[0])
         obs = self._observe(self._state, np.zeros(3))
         metrics = step_metrics(self._state, self._context(self._state, zero, 0.0))
+        metrics["action_change_sq"] = metrics["terminated"] = 0.0
         return obs, _info(dict.fromkeys(REWARD_TERMS, 0.0), metrics, False, False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -199,6 +205,9 @@ class SpotMicroEnv(gym.Env):
         previous, state = self._state, world.state()
         self._state = state
         metrics = step_metrics(state, self._context(previous, a, work))
+        change = a - self._action
+        metrics["action_change_sq"] = float(change @ change)
+        self._action = a
         fell = has_fallen(state, metrics, cfg.termination)
         joint_violation = joint_limit_violated(state, cfg.termination)
         terminated = fell or joint_violation
@@ -223,6 +232,8 @@ class SpotMicroEnv(gym.Env):
             parts.append(read_contacts(state.foot_contact, cfg.noise.contact_flip, rng))
         if cfg.joint_observations:
             parts += [state.joint_angles, state.joint_speeds]
+        if cfg.last_action_observation:
+            parts.append(self._action)
         obs = np.concatenate(parts).astype(np.float32)
         np.clip(obs, self._obs_low, self._obs_high, out=obs)
         return obs

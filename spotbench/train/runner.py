@@ -12,7 +12,8 @@ import os
 import platform
 import shutil
 import time
-from dataclasses import asdict
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 import spotbench
@@ -89,67 +90,83 @@ def versions() -> dict[str, str]:
     }
 
 
-def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
-    common = {"seed": seed, "device": "cpu", "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
-    if algo == "ars":
-        from sb3_contrib import ARS
-
-        p: ARSParams = params
-        env: VecEnv = _training_env(p, config, 1)
-        model = ARS("LinearPolicy", env, n_delta=p.n_delta, n_top=p.n_top, learning_rate=p.learning_rate, delta_std=p.delta_std, zero_policy=p.zero_policy, **common)
-    elif algo == "sac":
-        from stable_baselines3 import SAC
-
-        p2: SACParams = params
-        env = _training_env(p2, config, 1)
-        model = SAC(
-            "MlpPolicy",
-            env,
-            learning_rate=p2.learning_rate,
-            buffer_size=p2.buffer_size,
-            learning_starts=p2.learning_starts,
-            batch_size=p2.batch_size,
-            tau=p2.tau,
-            gamma=p2.gamma,
-            gradient_steps=p2.gradient_steps,
-            ent_coef=f"auto_{p2.initial_entropy_coefficient}",
-            policy_kwargs={"net_arch": list(p2.net_arch)},
-            **common,
-        )
-        # Start where ARS (zero policy) and PPO (output layer scaled by 0.01) start: at the
-        # open-loop gait, mean action ~0; and explore with a state-independent std of
-        # initial_action_std (before tanh). PyTorch's default init of the mean head alone made
-        # SAC's first deterministic policy fall in 2 of 3 episodes.
-        with torch.no_grad():
-            model.actor.mu.weight.mul_(0.01)
-            model.actor.mu.bias.zero_()
-            model.actor.log_std.weight.zero_()
-            model.actor.log_std.bias.fill_(float(np.log(p2.initial_action_std)))
-    else:
-        from stable_baselines3 import PPO
-
-        p3: PPOParams = params
-        env = _training_env(p3, config, workers)
-        model = PPO(
-            "MlpPolicy",
-            env,
-            learning_rate=p3.learning_rate,
-            n_steps=max(1, p3.rollout_length // workers),
-            batch_size=p3.batch_size,
-            n_epochs=p3.n_epochs,
-            gamma=p3.gamma,
-            gae_lambda=p3.gae_lambda,
-            clip_range=p3.clip_range,
-            policy_kwargs={"net_arch": {"pi": list(p3.net_arch), "vf": list(p3.net_arch)}, "log_std_init": float(np.log(p3.initial_action_std))},
-            **common,
-        )
-    return model, env
+def _sb3_common(spec: "TrainSpec", tensorboard: Path | None) -> dict[str, Any]:
+    return {"seed": spec.seed, "device": "cpu", "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
 
 
-def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+def _build_ars(p: ARSParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
+    from sb3_contrib import ARS
+
+    return ARS("LinearPolicy", env, n_delta=p.n_delta, n_top=p.n_top, learning_rate=p.learning_rate, delta_std=p.delta_std, zero_policy=p.zero_policy, **common)
+
+
+def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
+    from stable_baselines3 import SAC
+
+    model = SAC(
+        "MlpPolicy",
+        env,
+        learning_rate=p.learning_rate,
+        buffer_size=p.buffer_size,
+        learning_starts=p.learning_starts,
+        batch_size=p.batch_size,
+        tau=p.tau,
+        gamma=p.gamma,
+        gradient_steps=p.gradient_steps,
+        ent_coef=f"auto_{p.initial_entropy_coefficient}",
+        policy_kwargs={"net_arch": list(p.net_arch)},
+        **common,
+    )
+    # Start where ARS (zero policy) and PPO (output layer scaled by 0.01) start: at the
+    # open-loop gait, mean action ~0; and explore with a state-independent std of
+    # initial_action_std (before tanh). PyTorch's default init of the mean head alone made
+    # SAC's first deterministic policy fall in 2 of 3 episodes.
+    with torch.no_grad():
+        model.actor.mu.weight.mul_(0.01)
+        model.actor.mu.bias.zero_()
+        model.actor.log_std.weight.zero_()
+        model.actor.log_std.bias.fill_(float(np.log(p.initial_action_std)))
+    return model
+
+
+def _build_ppo(p: PPOParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy",
+        env,
+        learning_rate=p.learning_rate,
+        n_steps=max(1, p.rollout_length // env.num_envs),
+        batch_size=p.batch_size,
+        n_epochs=p.n_epochs,
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clip_range=p.clip_range,
+        policy_kwargs={"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": float(np.log(p.initial_action_std))},
+        **common,
+    )
+
+
+_BUILDERS: dict[str, Callable[[Any, VecEnv, dict[str, Any]], BaseAlgorithm]] = {"ars": _build_ars, "sac": _build_sac, "ppo": _build_ppo}
+"""One builder per algorithm, each driven by its Table 1 dataclass (train/hyperparams.py)."""
+
+
+def _collector_count(spec: "TrainSpec") -> int:
+    """Environments an algorithm collects from in-process: PPO's rollout workers; ARS spreads its
+    rollouts over AsyncEval workers instead, and SAC collects from one."""
+    return spec.workers if spec.algo == "ppo" else 1
+
+
+def _build(spec: "TrainSpec", config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+    env = _training_env(spec.params, config, _collector_count(spec))
+    return _BUILDERS[spec.algo](spec.params, env, _sb3_common(spec, tensorboard)), env
+
+
+def _load(spec: "TrainSpec", run: RunDir, config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+    algo, seed = spec.algo, spec.seed
     ckpt = run.checkpoint
     cls = algorithm_class(algo)
-    n_envs = workers if algo == "ppo" else 1
+    n_envs = _collector_count(spec)
     if (ckpt / NORMALIZER_FILE).is_file():
         env: VecEnv = VecNormalize.load(str(ckpt / NORMALIZER_FILE), _vec_env(config, n_envs))
     else:
@@ -165,28 +182,24 @@ def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, te
     return model, env
 
 
-class _Trainer(BaseCallback):
-    """Evaluates every `eval_every` steps (writing a curve row and a full checkpoint), writes
-    SAC's Table 1 snapshots, and drives the progress bar."""
+class LearningCurve(BaseCallback):
+    """Every `eval_every` steps: evaluate the deterministic policy (a curve row) and write a full
+    checkpoint; drives the progress bar between."""
 
-    def __init__(self, run: RunDir, algo: str, eval_env: SpotMicroEnv, seeds: list[int], eval_every: int, baseline: float, rows: list, wall_offset: float, snapshot_every: int | None, bar: Any) -> None:
+    def __init__(self, run: RunDir, algo: str, eval_env: SpotMicroEnv, seeds: list[int], eval_every: int, baseline: float, rows: list, wall_offset: float, bar: Any) -> None:
         super().__init__()
         self.run, self.algo, self.eval_env, self.seeds = run, algo, eval_env, seeds
         self.eval_every, self.baseline, self.rows = eval_every, baseline, rows
         self.wall_offset, self.started = wall_offset, time.perf_counter()
-        self.snapshot_every, self.bar = snapshot_every, bar
+        self.bar = bar
         last = rows[-1]["env_steps"] if rows else -1
         self.next_eval = 0 if last < 0 else (int(last) // eval_every + 1) * eval_every
-        self.next_snapshot = snapshot_every if snapshot_every else None
         self.shown = 0
         self._last_fingerprint: bytes | None = None
         self._last_summary: dict[str, float] = {}
 
     def wall(self) -> float:
         return self.wall_offset + time.perf_counter() - self.started
-
-    def _normalizer(self) -> VecNormalize | None:
-        return self.model.get_vec_normalize_env()
 
     def _fingerprint(self, normalizer: VecNormalize | None) -> bytes:
         """What the deterministic policy depends on: its weights (and observation filter)."""
@@ -197,7 +210,7 @@ class _Trainer(BaseCallback):
 
     def evaluate(self) -> None:
         n = int(self.model.num_timesteps)
-        normalizer = self._normalizer()
+        normalizer = self.model.get_vec_normalize_env()
         fingerprint = self._fingerprint(normalizer)
         if fingerprint == self._last_fingerprint:
             # ARS changes its policy once per update: between updates the curve is flat, and
@@ -236,10 +249,6 @@ class _Trainer(BaseCallback):
         if self.bar is not None and n > self.shown:
             self.bar.update(n - self.shown)
             self.shown = n
-        if self.next_snapshot is not None and n >= self.next_snapshot:
-            self.run.snapshots.mkdir(exist_ok=True)
-            self.model.save(self.run.snapshots / f"sac_{n}_steps.zip")
-            self.next_snapshot += self.snapshot_every
         if n >= self.next_eval:
             self.evaluate()
             while self.next_eval <= n:
@@ -258,6 +267,98 @@ def _frozen_copy(normalizer: VecNormalize) -> VecNormalize:
         normalizer.venv = venv
     frozen.training = False
     return frozen
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """Everything that defines a training run, validated: what the CLI and a study job build,
+    what config.json stores and what resume compares."""
+
+    algo: str
+    scenario: str
+    seed: int
+    total_steps: int
+    params: ARSParams | SACParams | PPOParams
+    config: EnvConfig
+    workers: int
+    eval_every: int
+    eval_episodes: int
+    threads: int = 1
+
+    @classmethod
+    def create(
+        cls,
+        algo: str,
+        scenario_id: str,
+        seed: int,
+        total_steps: int,
+        *,
+        workers: int | None = None,
+        eval_every: int | None = None,
+        eval_episodes: int = 5,
+        horizon: int | None = None,
+        hyperparams: dict[str, Any] | None = None,
+        env_overrides: dict[str, Any] | None = None,
+        threads: int = 1,
+    ) -> TrainSpec:
+        """Validate every argument (UsageError naming the bad one) before anything is written."""
+        if algo not in ALGORITHMS:
+            raise UsageError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
+        for name, value in (("the step budget", total_steps), ("eval episodes", eval_episodes), ("torch threads", threads)):
+            if value < 1:
+                raise UsageError(f"{name} must be positive, got {value}")
+        workers = workers if workers is not None else (os.cpu_count() or 1)
+        if workers < 1:
+            raise UsageError(f"workers must be positive, got {workers}")
+        eval_every = eval_every if eval_every is not None else max(1, total_steps // DEFAULT_EVAL_POINTS)
+        if eval_every < 1:
+            raise UsageError(f"eval interval must be positive, got {eval_every}")
+        config = env_config_for(scenario_id, horizon, **(env_overrides or {}))
+        params = params_for(algo, hyperparams)
+        if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
+            raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
+        return cls(algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads)
+
+    @property
+    def eval_seeds(self) -> list[int]:
+        return seeds_block(LEARNING_CURVE, self.eval_episodes)
+
+    def record(self) -> dict[str, Any]:
+        """config.json's content; RESUME_KEYS of it must match for a run to be continued."""
+        return {
+            "algo": self.algo,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "total_steps": self.total_steps,
+            "workers": self.workers,
+            "eval_every": self.eval_every,
+            "eval_seeds": self.eval_seeds,
+            "hyperparams": asdict(self.params),
+            "env": asdict(self.config),
+            "versions": versions(),
+        }
+
+
+RESUME_KEYS = ("algo", "scenario", "seed", "total_steps", "hyperparams", "env", "eval_every", "eval_seeds")
+"""What must be identical for a run directory to be continued or accepted as finished."""
+
+
+def _prepare(spec: TrainSpec, run: RunDir, resume: bool, force: bool) -> None:
+    """Refuse, keep or clear the run directory, before anything in it changes: a run started with
+    another spec is refused even when it is finished."""
+    state = run.state()
+    if run.config.is_file() and not force and state != "new":
+        previous = read_json(run.config)
+        if not isinstance(previous, dict):
+            raise UsageError(f"{run.config} is not a run configuration: use --force to start over")
+        record = json_round_trip(spec.record())
+        for key in RESUME_KEYS:
+            if previous.get(key) != record[key]:
+                raise UsageError(f"{run.path} was started with a different {key}: use another --out, or --force to start over")
+    if state == "finished" and not force and not resume:
+        raise UsageError(f"{run.path} holds a finished run: use --resume to keep it or --force to retrain")
+    if state == "interrupted" and not (resume or force):
+        raise UsageError(f"{run.path} holds an interrupted run: use --resume to continue it or --force to start over")
 
 
 def train(
@@ -281,124 +382,106 @@ def train(
 ) -> Path:
     """Train `algo` in `scenario_id` ('flat-contact', 'rough-no-contact', ...) for `total_steps`
     environment steps into `out_dir`, or continue it with `resume`. Returns the run directory."""
-    if algo not in ALGORITHMS:
-        raise UsageError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
-    if total_steps < 1:
-        raise UsageError(f"the step budget must be positive, got {total_steps}")
-    if eval_episodes < 1:
-        raise UsageError(f"eval episodes must be positive, got {eval_episodes}")
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
-        raise UsageError(f"workers must be positive, got {workers}")
-    eval_every = eval_every or max(1, total_steps // DEFAULT_EVAL_POINTS)
-    if eval_every < 1:
-        raise UsageError(f"eval interval must be positive, got {eval_every}")
-    config = env_config_for(scenario_id, horizon, **(env_overrides or {}))
-    params = params_for(algo, hyperparams)
-    if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
-        raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
+    spec = TrainSpec.create(
+        algo, scenario_id, seed, total_steps, workers=workers, eval_every=eval_every, eval_episodes=eval_episodes,
+        horizon=horizon, hyperparams=hyperparams, env_overrides=env_overrides, threads=threads,
+    )
+    return run_training(spec, Path(out_dir), resume=resume, force=force, tensorboard=tensorboard, progress=progress)
+
+
+def run_training(spec: TrainSpec, out_dir: Path, *, resume: bool = False, force: bool = False, tensorboard: bool = False, progress: bool = True) -> Path:
+    """Validate the directory, then prepare, learn and finalize one run."""
     run = RunDir(out_dir)
-    state = run.state()
-    if state == "finished" and not force:
-        if resume:
-            return run.path
-        raise UsageError(f"{run.path} holds a finished run: use --resume to keep it or --force to retrain")
-    if state == "interrupted" and not (resume or force):
-        raise UsageError(f"{run.path} holds an interrupted run: use --resume to continue it or --force to start over")
-    if force and run.path.exists():
-        shutil.rmtree(run.path)
-    run.path.mkdir(parents=True, exist_ok=True)
-
-    record = {
-        "algo": algo,
-        "scenario": scenario_id,
-        "seed": seed,
-        "total_steps": total_steps,
-        "workers": workers,
-        "eval_every": eval_every,
-        "eval_seeds": seeds_block(LEARNING_CURVE, eval_episodes),
-        "hyperparams": asdict(params),
-        "env": asdict(config),
-        "versions": versions(),
-    }
-    if run.config.is_file():
-        previous = read_json(run.config)
-        for key in ("algo", "scenario", "seed", "total_steps", "hyperparams", "env", "eval_every", "eval_seeds"):
-            if previous.get(key) != json_round_trip(record[key]):
-                raise UsageError(f"{run.path} was started with a different {key}: use --force to start over")
-    else:
-        write_json(run.config, record)
-    write_json(run.status, {"state": "running"})
-
-    torch.set_num_threads(threads)
+    _prepare(spec, run, resume, force)
+    if run.state() == "finished" and not force:
+        return run.path
     tb = run.path / "tensorboard" if tensorboard else None
     if tb is not None:
         try:
             import tensorboard as _tb  # noqa: F401
         except ImportError:
             raise UsageError("TensorBoard logs need the tensorboard package: pip install 'spotbench[tensorboard]'") from None
-    seeds = record["eval_seeds"]
-    eval_env = SpotMicroEnv(config=config)
+    if force and run.path.exists():
+        shutil.rmtree(run.path)
+    run.path.mkdir(parents=True, exist_ok=True)
+    if not run.config.is_file():
+        write_json(run.config, spec.record())
+    write_json(run.status, {"state": "running"})
+    torch.set_num_threads(spec.threads)
+    eval_env = SpotMicroEnv(config=spec.config)
     try:
-        if run.baseline.is_file():
-            baseline = read_json(run.baseline)
-        else:
-            baseline = summarize(evaluate_policy(eval_env, open_loop_policy(), seeds))
-            write_json(run.baseline, baseline)
-        ckpt = run.checkpoint_state()
-        rows = run.curve_rows()
-        if ckpt is not None:
-            model, env = _load(algo, run, config, seed, workers, tb)
-            rows = [r for r in rows if r["env_steps"] <= ckpt["env_steps"]]
-            run.write_curve(rows)
-            wall_offset = float(ckpt["wall_s"])
-        else:
-            model, env = _build(algo, params, config, seed, workers, tb)
-            rows, wall_offset = [], 0.0
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=total_steps, initial=int(model.num_timesteps), unit="step", desc=f"{algo} {scenario_id} seed {seed}", dynamic_ncols=True, smoothing=0.05)
-        snapshot = params.checkpoint_every if isinstance(params, SACParams) else None
-        trainer = _Trainer(run, algo, eval_env, seeds, eval_every, float(baseline["return_mean"]), rows, wall_offset, snapshot, bar)
-        trainer.shown = int(model.num_timesteps)
-        try:
-            remaining = total_steps - int(model.num_timesteps)
-            if algo == "ars":
-                # Never exceed the budget: sb3-contrib starts an update whenever the step count is
-                # below its target, so aim the target one worst-case update (two full rollouts per
-                # direction) short of the budget; without this it overshoots by up to an update.
-                remaining -= _ars_update_cost(params, config) - 1
-            if remaining > 0:
-                learn_kwargs: dict[str, Any] = {"total_timesteps": remaining, "callback": trainer, "reset_num_timesteps": False, "tb_log_name": algo}
-                async_eval = None
-                if algo == "ars" and workers > 1:
-                    from sb3_contrib.common.vec_env import AsyncEval
-
-                    worker_env = partial(_training_env, params, config, 1)
-                    async_eval = AsyncEval([worker_env] * workers, model.policy, start_method="fork")
-                    async_eval.seed(seed)
-                    learn_kwargs["async_eval"] = async_eval
-                try:
-                    model.learn(**learn_kwargs)
-                finally:
-                    if async_eval is not None:
-                        async_eval.close()
-            if not rows or rows[-1]["env_steps"] < model.num_timesteps:
-                trainer.evaluate()
-        finally:
-            if bar is not None:
-                bar.close()
-            env.close()
-        model.save(run.path / MODEL_FILE)
-        normalizer = model.get_vec_normalize_env()
-        if normalizer is not None:
-            normalizer.save(str(run.path / NORMALIZER_FILE))
-        write_json(run.status, {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": trainer.wall()})
+        model, curve = _learn(spec, run, eval_env, tb, progress)
+        _finalize(run, model, curve)
     finally:
         eval_env.close()
     return run.path
+
+
+def _learn(spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None, progress: bool) -> tuple[BaseAlgorithm, LearningCurve]:
+    """Build or reload the model and learn up to the budget, evaluating on the way."""
+    if run.baseline.is_file():
+        baseline = read_json(run.baseline)
+    else:
+        baseline = summarize(evaluate_policy(eval_env, open_loop_policy(), spec.eval_seeds))
+        write_json(run.baseline, baseline)
+    ckpt = run.checkpoint_state()
+    rows = run.curve_rows()
+    if ckpt is not None:
+        model, env = _load(spec, run, spec.config, tb)
+        rows = [r for r in rows if r["env_steps"] <= ckpt["env_steps"]]
+        run.write_curve(rows)
+        wall_offset = float(ckpt["wall_s"])
+    else:
+        model, env = _build(spec, spec.config, tb)
+        rows, wall_offset = [], 0.0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=spec.total_steps, initial=int(model.num_timesteps), unit="step", desc=f"{spec.algo} {spec.scenario} seed {spec.seed}", dynamic_ncols=True, smoothing=0.05)
+    curve = LearningCurve(run, spec.algo, eval_env, spec.eval_seeds, spec.eval_every, float(baseline["return_mean"]), rows, wall_offset, bar)
+    curve.shown = int(model.num_timesteps)
+    callbacks: list[BaseCallback] = [curve]
+    if isinstance(spec.params, SACParams):  # Table 1's model snapshots
+        callbacks.append(CheckpointCallback(save_freq=spec.params.checkpoint_every, save_path=str(run.snapshots), name_prefix="sac"))
+    try:
+        remaining = spec.total_steps - int(model.num_timesteps)
+        if isinstance(spec.params, ARSParams):
+            # Never exceed the budget: sb3-contrib starts an update whenever the step count is
+            # below its target, so aim the target one worst-case update (two full rollouts per
+            # direction) short of the budget; without this it overshoots by up to an update.
+            remaining -= _ars_update_cost(spec.params, spec.config) - 1
+        if remaining > 0:
+            learn_kwargs: dict[str, Any] = {"total_timesteps": remaining, "callback": CallbackList(callbacks), "reset_num_timesteps": False, "tb_log_name": spec.algo}
+            async_eval = None
+            if spec.algo == "ars" and spec.workers > 1:
+                from sb3_contrib.common.vec_env import AsyncEval
+
+                worker_env = partial(_training_env, spec.params, spec.config, 1)
+                async_eval = AsyncEval([worker_env] * spec.workers, model.policy, start_method="fork")
+                async_eval.seed(spec.seed)
+                learn_kwargs["async_eval"] = async_eval
+            try:
+                model.learn(**learn_kwargs)
+            finally:
+                if async_eval is not None:
+                    async_eval.close()
+        if not curve.rows or curve.rows[-1]["env_steps"] < model.num_timesteps:
+            curve.evaluate()
+    finally:
+        if bar is not None:
+            bar.close()
+        env.close()
+    return model, curve
+
+
+def _finalize(run: RunDir, model: BaseAlgorithm, curve: LearningCurve) -> None:
+    """The final model (and observation filter) beside the checkpoint, then status finished."""
+    model.save(run.path / MODEL_FILE)
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.save(str(run.path / NORMALIZER_FILE))
+    write_json(run.status, {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": curve.wall()})
 
 
 def _ars_update_cost(params: ARSParams, config: EnvConfig) -> int:
