@@ -37,19 +37,26 @@ def policy_from_model(model: BaseAlgorithm, normalizer: VecNormalize | None = No
 
 def load_policy(run_dir: Path) -> Policy:
     """The final policy of a finished run directory."""
+    model, normalizer, _ = load_model(run_dir)
+    return policy_from_model(model, normalizer)
+
+
+def load_model(run_dir: Path) -> tuple[BaseAlgorithm, VecNormalize | None, dict]:
+    """The final model of a finished run directory, its observation filter (None without one)
+    and its config.json."""
     config_path = run_dir / "config.json"
     model_path = run_dir / MODEL_FILE
     if not config_path.is_file() or not model_path.is_file():
         raise UsageError(f"{run_dir} is not a finished run directory (no config.json and {MODEL_FILE})")
     try:
-        algo = json.loads(config_path.read_text())["algo"]
-        model = algorithm_class(algo).load(model_path, device="cpu")
+        config = json.loads(config_path.read_text())
+        model = algorithm_class(config["algo"]).load(model_path, device="cpu")
     except (ValueError, KeyError, OSError, EOFError) as exc:
         raise UsageError(f"cannot load the model in {run_dir}: {exc}") from exc
     normalizer = None
     if (run_dir / NORMALIZER_FILE).is_file():
         normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
-    return policy_from_model(model, normalizer)
+    return model, normalizer, config
 
 
 def load_normalizer(path: Path) -> VecNormalize:
