@@ -123,6 +123,8 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
         raise UsageError(f"episodes must be positive, got {episodes}")
     controller = Controller.load(export_dir)
     run_dir = Path(run_dir or controller.spec["source"]["run"])
+    if not (run_dir / "config.json").is_file():
+        raise UsageError(f"the original run {run_dir} is not here: pass its directory with --run")
     config = read_json(run_dir / "config.json")
     env_config = env_config_for(config["scenario"], config["env"]["horizon"])
     if env_config.control_dt != controller.control_dt:

@@ -45,7 +45,9 @@ def write_export(out: Path, spec: dict[str, Any], arrays: dict[str, np.ndarray],
     """Write an export directory in full under a temporary name, then rename it into place, so
     that `out` is either absent, the old export, or the complete new one."""
     out = Path(out)
-    if out.exists() and not (out.is_dir() and not any(out.iterdir())) and not force:
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out} is a file, not a directory to export into")
+    if out.exists() and any(out.iterdir()) and not force:
         raise UsageError(f"{out} already exists: choose another --out or pass --force to replace it")
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)

@@ -78,7 +78,7 @@ class Controller:
             self._low = np.array(layout["low"], dtype=np.float32)
             self._high = np.array(layout["high"], dtype=np.float32)
             action_dim = int(spec["action"]["dim"])
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError) as exc:
             raise ExportError(f"{SPEC_FILE} is incomplete or malformed: {type(exc).__name__} {exc}") from None
         self.observation_dim = sum(size for _, size, _ in self._segments)
         own = {name for name, _, source in self._segments if source == "gait"}
@@ -101,7 +101,7 @@ class Controller:
         spec, arrays = read_export(directory)
         try:
             policy = MlpPolicy.from_spec(spec["policy"], spec.get("normalizer"), arrays)
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError) as exc:
             raise ExportError(f"{directory / SPEC_FILE}: malformed policy entry: {type(exc).__name__} {exc}") from None
         return cls(spec, policy, Calibration.load(Path(calibration) if calibration else directory / CALIBRATION_FILE))
 
