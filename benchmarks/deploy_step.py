@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ def _observations(steps: int) -> list[np.ndarray]:
     return seen
 
 
-def _time_us(fn, items: list) -> float:
+def _time_us(fn: Callable[[np.ndarray], object], items: list[np.ndarray]) -> float:
     """Median over 5 passes of the mean µs per call."""
     passes = []
     for _ in range(5):

@@ -17,6 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from spotbench.cli import main
 from spotbench.commands.deploy_check import deploy_check
 from spotbench.commands.export import export_run
 from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibration
@@ -175,7 +176,7 @@ def _rehash(export: Path) -> None:
     (export / SPEC_FILE).write_text(json.dumps(spec_))
 
 
-def test_a_pickle_in_the_export_is_refused_and_never_runs(exports, tmp_path):
+def test_a_pickle_in_the_export_is_refused_and_never_runs(exports, tmp_path, capsys):
     marker = tmp_path / "code-ran"
     raw = _tamper(exports["ars"], tmp_path, "raw")  # the array file replaced by a pickle
     (raw / ARRAYS_FILE).write_bytes(pickle.dumps(_Payload(marker)))
@@ -191,9 +192,10 @@ def test_a_pickle_in_the_export_is_refused_and_never_runs(exports, tmp_path):
         with pytest.raises(ExportError) as err:
             Controller.load(bad)
         assert words in str(err.value) and "\n" not in str(err.value)
-        out = subprocess.run([sys.executable, "-m", "spotbench.cli", "deploy-check", str(bad)], capture_output=True, text=True, timeout=120)
-        lines = [line for line in out.stderr.splitlines() if not line.startswith("pybullet build time")]
-        assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr
+        capsys.readouterr()
+        assert main(["deploy-check", str(bad)]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0], lines
     assert not marker.exists()
 
 
@@ -285,7 +287,7 @@ def test_pca9685_register_bytes_follow_the_datasheet():
     assert bus.writes == [(0x40, 0xFD, [0x10])]  # ALL_LED_OFF_H full-off bit
 
 
-def test_export_and_deploy_check_end_to_end(runs, tmp_path):
+def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "spotbench.cli", *args], capture_output=True, text=True, timeout=300)
 
@@ -296,8 +298,9 @@ def test_export_and_deploy_check_end_to_end(runs, tmp_path):
     check = cli("deploy-check", str(out), "--episodes", "2")
     assert check.returncode == 0 and check.stdout.strip().endswith("agree"), check.stdout + check.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    for args in (("export", str(runs["ppo"]), "--out", str(out)), ("export", str(tmp_path), "--out", str(tmp_path / "x")), ("deploy-check", str(out), "--episodes", "0")):
-        bad = cli(*args)
-        lines = [line for line in bad.stderr.splitlines() if not line.startswith("pybullet build time")]
-        assert bad.returncode == 2 and len(lines) == 1 and lines[0].startswith("spotbench: error:"), (args, bad.stderr)
+    for args in (["export", str(runs["ppo"]), "--out", str(out)], ["export", str(tmp_path), "--out", str(tmp_path / "x")], ["deploy-check", str(out), "--episodes", "0"]):
+        capsys.readouterr()
+        assert main(args) == 2, args
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("spotbench: error:"), (args, lines)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and not (tmp_path / "x").exists()

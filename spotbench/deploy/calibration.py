@@ -19,7 +19,6 @@ a starting point: every real robot needs its own centres and signs.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -94,9 +93,6 @@ class Calibration:
 
     def as_dict(self) -> dict[str, Any]:
         return {"servos": [asdict(s) for s in self.servos]}
-
-    def save(self, path: Path) -> None:
-        Path(path).write_text(json.dumps(self.as_dict(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path: Path) -> "Calibration":
