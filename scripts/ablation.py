@@ -37,7 +37,8 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
     "sac": {
         "table1": (TABLE1, {}),
         "obs-norm": ({"initial_action_std": 0.2}, {}),
-        "low-std": ({"initial_action_std": 0.02}, {}),
+        "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {}),
+        "low-std-last-action": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"last_action_observation": True}),
     },
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment

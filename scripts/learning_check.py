@@ -1,75 +1,79 @@
-"""Does each algorithm learn? Trains ARS, SAC and PPO on flat terrain with contact sensing and
-checks that the final policy's return beats the open-loop gait by more than twice the evaluation
-noise, paired over the same evaluation seeds (terrain, physics draw and sensor noise identical):
+"""Does each algorithm learn, within the budgets this machine affords? "Learns" (DESIGN.md): the
+final deterministic policy beats the open-loop gait, paired on held-out seeds never used in
+training (same terrain, physics draw and sensor noise per seed), by more than twice the standard
+error of the paired difference.
 
-    improvement = mean_i(R_policy,i - R_open_loop,i),  noise = std_i(...) / sqrt(n)
+    python scripts/learning_check.py --out runs/learning_check [--only ppo-flat ...]
 
-Budgets differ per algorithm here, because on a 2-core machine SAC's one gradient step per env step
-runs at ~70 steps/s while ARS and PPO run at ~1000: this is a check that each learns, not the
-comparison (the study gives all three the same budget).
-
-    python scripts/learning_check.py --out runs/learning_check
+Checks (issue 9): ARS within 300 k steps on flat terrain with contact sensing and within 600 k on
+rough terrain without it; PPO within 500 k and SAC within 200 k on flat terrain with contact
+sensing. Rough ground is noisier, so it gets more evaluation episodes. Budgets differ per
+algorithm because SAC's updates make it about 20 times slower per step here; the study gives all
+three the same budget. Writes <out>/learning_check.json and .md (with the command).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from spotbench.envs.rollout import evaluate_policy, open_loop_policy
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.evaluate.paired import paired_comparison
+from spotbench.seeds import HELD_OUT, block
 from spotbench.train.policies import load_policy
 from spotbench.train.runner import env_config_for, train
 
-DEFAULT_BUDGETS = {"ars": 640_000, "ppo": 200_000, "sac": 50_000}
+CHECKS = {
+    "ars-flat": ("ars", "flat-contact", 300_000, 16),
+    "ars-rough": ("ars", "rough-no-contact", 600_000, 40),
+    "ppo-flat": ("ppo", "flat-contact", 500_000, 16),
+    "sac-flat": ("sac", "flat-contact", 200_000, 16),
+}
+"""name -> (algorithm, scenario, env-step budget, held-out evaluation episodes)."""
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/learning_check"))
-    parser.add_argument("--algos", nargs="+", default=list(DEFAULT_BUDGETS))
-    parser.add_argument("--budget", action="append", default=[], metavar="ALGO=STEPS")
-    parser.add_argument("--episodes", type=int, default=10, help="final paired evaluation episodes")
+    parser.add_argument("--only", nargs="+", choices=list(CHECKS), default=list(CHECKS))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    budgets = dict(DEFAULT_BUDGETS)
-    for item in args.budget:
-        algo, _, steps = item.partition("=")
-        budgets[algo] = int(steps)
-    config = env_config_for("flat-contact")
-    seeds = [2_000_000 + i for i in range(args.episodes)]
-    env = SpotMicroEnv(config=config)
-    base = np.array([m.episode_return for m in evaluate_policy(env, open_loop_policy(), seeds)])
-    results = {}
-    for algo in args.algos:
-        run_dir = args.out / algo
-        start = time.time()
-        train(algo, "flat-contact", 0, budgets[algo], run_dir, workers=args.workers, eval_every=budgets[algo] // 10, threads=2 if algo == "sac" else 1, resume=True, progress=False)
-        returns = np.array([m.episode_return for m in evaluate_policy(env, load_policy(run_dir), seeds)])
-        diff = returns - base
-        noise = float(diff.std(ddof=1) / np.sqrt(len(diff)))
+    results_path = args.out / "learning_check.json"
+    results = json.loads(results_path.read_text()) if results_path.is_file() else {}
+    for name in args.only:
+        algo, scenario_id, budget, episodes = CHECKS[name]
+        run_dir = args.out / name
+        started = time.time()
+        train(algo, scenario_id, 0, budget, run_dir, workers=args.workers, eval_every=budget // 10, eval_episodes=10, threads=2 if algo == "sac" else 1, resume=True, progress=False)
+        env = SpotMicroEnv(config=env_config_for(scenario_id))
+        try:
+            paired = paired_comparison(env, load_policy(run_dir), block(HELD_OUT, episodes))
+        finally:
+            env.close()
         status = json.loads((run_dir / "status.json").read_text())
-        results[algo] = {
-            "budget": budgets[algo],
-            "env_steps": status["env_steps"],
-            "train_wall_s": status["wall_s"],
-            "this_call_s": time.time() - start,
-            "open_loop_return": float(base.mean()),
-            "policy_return": float(returns.mean()),
-            "improvement": float(diff.mean()),
-            "noise": noise,
-            "learned": bool(diff.mean() > 2 * noise),
-        }
-        print(json.dumps({algo: results[algo]}), flush=True)
-    env.close()
-    (args.out / "learning_check.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(f"{'algo':5} {'budget':>8} {'wall s':>7} {'open loop':>10} {'policy':>8} {'gain':>8} {'2x noise':>9} learned")
-    for algo, r in results.items():
-        print(f"{algo:5} {r['budget']:8d} {r['train_wall_s']:7.0f} {r['open_loop_return']:10.1f} {r['policy_return']:8.1f} {r['improvement']:8.1f} {2 * r['noise']:9.1f} {r['learned']}")
+        results[name] = {"algo": algo, "scenario": scenario_id, "budget": budget, "env_steps": status["env_steps"], "train_wall_s": status["wall_s"], "this_call_s": time.time() - started, **paired.as_dict()}
+        print(json.dumps({name: results[name]}), flush=True)
+        args.out.mkdir(parents=True, exist_ok=True)
+        results_path.write_text(json.dumps(results, indent=2) + "\n")
+    command = "python scripts/learning_check.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    lines = [
+        f"Produced by `{command}`; gain = mean paired difference over the held-out seeds, learned = gain > 2 SE.",
+        "",
+        "| check | scenario | budget | steps used | train wall s | episodes | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) | step change |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['scenario']} | {r['budget']} | {r['env_steps']} | {r['train_wall_s']:.0f} | {r['episodes']} | {r['open_loop_return']:.1f} | "
+            f"{r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | {'yes' if r['learned'] else 'no'} | {r['policy_falls']} | "
+            f"{r['mean_abs_action']:.3f} | {r['action_change']:.3f} |"
+        )
+    (args.out / "learning_check.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

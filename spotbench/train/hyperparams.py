@@ -61,6 +61,11 @@ class SACParams:
     """Not in Table 1 for SAC: the same observation filter as ARS, so all three see the same inputs."""
     learning_starts: int = 1000
     gradient_steps: int = 1
+    train_freq: int = 1
+    """Env steps between update phases; with gradient_steps the same, one update per env step."""
+    target_entropy_per_action: float = -1.0
+    """Not in Table 1: SB3's (and the original SAC's) target, -1 nat per action value, i.e. -14,
+    holds each action's pre-tanh std near 0.09."""
     initial_action_std: float = 0.2
     """Not in Table 1: the actor's initial std before tanh (SB3 starts near 1.0, which drowns the
     gait as it does for PPO). Set through the log-std head's bias, so SAC starts from the same

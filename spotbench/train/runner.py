@@ -113,7 +113,9 @@ def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
         tau=p.tau,
         gamma=p.gamma,
         gradient_steps=p.gradient_steps,
+        train_freq=p.train_freq,
         ent_coef=f"auto_{p.initial_entropy_coefficient}",
+        target_entropy=p.target_entropy_per_action * int(np.prod(env.action_space.shape)),
         policy_kwargs={"net_arch": list(p.net_arch)},
         **common,
     )
