@@ -34,7 +34,7 @@ from spotbench.train.runner import env_config_for, train
 SCENARIO, HORIZON = "flat-contact", 50
 SMALL = {
     "ars": ({"n_delta": 4, "n_top": 2}, 800),
-    "sac": ({"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 100_000}, 400),
+    "sac": ({"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 100_000, "normalize_observations": False}, 400),
     "ppo": ({"rollout_length": 512, "batch_size": 128}, 1024),
 }
 ALGOS = tuple(SMALL)
@@ -46,7 +46,7 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     out = {}
     for algo, (overrides, steps) in SMALL.items():
         out[algo] = train(algo, SCENARIO, 0, steps, root / algo, workers=1, eval_every=steps, eval_episodes=1, horizon=HORIZON, hyperparams=overrides, progress=False)
-    # The lead may normalize every algorithm's observations: a SAC run with ARS's filter.
+    # A policy without an observation filter (SAC here), and the same one given ARS's filter.
     shutil.copytree(out["sac"], root / "sac-normalized")
     shutil.copy(out["ars"] / NORMALIZER_FILE, root / "sac-normalized" / NORMALIZER_FILE)
     out["sac-normalized"] = root / "sac-normalized"
@@ -92,7 +92,7 @@ def test_act_equals_the_trained_policy_on_real_rollouts(name, runs, exports, env
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
     written = json.loads((exports[name] / SPEC_FILE).read_text())
     assert written["source"]["algo"] == name.split("-")[0] and written["control_dt"] == env.dt
-    assert (written["normalizer"] is not None) == (name in ("ars", "sac-normalized"))
+    assert (written["normalizer"] is not None) == (name in ("ars", "ppo", "sac-normalized"))
     assert written["gait"] == json.loads(json.dumps(asdict(env.config.gait)))
 
 

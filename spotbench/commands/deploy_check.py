@@ -28,7 +28,7 @@ from spotbench.deploy.controller import Controller
 from spotbench.envs.rollout import Policy, run_episode
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
-from spotbench.evaluate.evaluator import EVAL_SEED_BASE
+from spotbench.seeds import STUDY, block
 from spotbench.train.policies import load_policy
 from spotbench.train.rundir import read_json
 from spotbench.train.runner import env_config_for
@@ -129,7 +129,7 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
     env_config = env_config_for(config["scenario"], config["env"]["horizon"])
     if env_config.control_dt != controller.control_dt:
         raise UsageError(f"{run_dir} runs at {env_config.control_dt} s per step, the export at {controller.control_dt}: not the same policy")
-    seeds = [EVAL_SEED_BASE + i for i in range(episodes)]
+    seeds = block(STUDY, episodes)
     policy = load_policy(run_dir)
     env = SpotMicroEnv(config=env_config)
     robot = _SimulatedRobot(controller, env, policy)
