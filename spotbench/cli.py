@@ -11,29 +11,24 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
+from spotbench import __version__
+from spotbench.commands.options import HelpFormatter, positive_float, positive_int, seed
 from spotbench.errors import UsageError
+from spotbench.scenarios import TERRAINS
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message instead of the usage block."""
+    """argparse with a one-line error message instead of the usage block, and every option's
+    default in the help."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise UsageError(f"{message} (see '{self.prog} --help')")
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return value
 
 
 # --- walk -------------------------------------------------------------------------------------
@@ -67,22 +62,23 @@ def _bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="spotbench", description="RL locomotion benchmark for the SpotMicro quadruped (PyBullet).")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     walk = sub.add_parser("walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms")
-    walk.add_argument("--terrain", choices=("flat", "rough"), default="flat")
-    walk.add_argument("--seconds", type=_positive_float, default=10.0, help="episode length (s)")
-    walk.add_argument("--episodes", type=_positive_int, default=3)
-    walk.add_argument("--seed", type=int, default=0)
+    walk.add_argument("--terrain", choices=TERRAINS, default="flat", help="ground to walk on")
+    walk.add_argument("--seconds", type=positive_float, default=10.0, help="episode length (s)")
+    walk.add_argument("--episodes", type=positive_int, default=3, help="episodes to run, seeds SEED, SEED+1, ...")
+    walk.add_argument("--seed", type=seed, default=0, help="seed of the first episode (terrain, physics draw, sensor noise)")
     walk.add_argument("--nominal", action="store_true", help="turn domain randomization off")
-    walk.add_argument("--gif", type=Path, help="write an animation of the first episode here")
-    walk.add_argument("--json", action="store_true", help="print a JSON object")
+    walk.add_argument("--gif", type=Path, help="write an animation of the first episode to this .gif file")
+    walk.add_argument("--json", action="store_true", help="print a JSON object instead of a table")
     walk.set_defaults(func=_walk)
 
     bench = sub.add_parser("bench", help="environment steps/s beside the raw physics rate of the same trajectory")
-    bench.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=["flat", "rough"])
-    bench.add_argument("--steps", type=_positive_int, default=3000, help="control steps timed per terrain")
-    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--terrains", nargs="+", choices=TERRAINS, default=list(TERRAINS), help="terrains to time")
+    bench.add_argument("--steps", type=positive_int, default=3000, help="control steps timed per terrain")
+    bench.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     bench.set_defaults(func=_bench)
 
     for register in _extra_commands():

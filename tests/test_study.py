@@ -81,10 +81,10 @@ def test_killed_study_reruns_to_completion_without_touching_finished_runs(tmp_pa
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["study", "--preset", "huge", "--out", "x"], "unknown preset"),
-        (["study", "--algos", "dqn", "--out", "x"], "unknown algos"),
-        (["study", "--seeds", "0", "--out", "x"], "seeds must be positive"),
-        (["study", "--terrains", "lava", "--out", "x"], "unknown terrains"),
+        (["study", "--preset", "huge", "--out", "x"], "--preset: invalid choice: 'huge'"),
+        (["study", "--algos", "dqn", "--out", "x"], "--algos: invalid choice: 'dqn'"),
+        (["study", "--seeds", "0", "--out", "x"], "--seeds: '0' is not a positive whole number"),
+        (["study", "--terrains", "lava", "--out", "x"], "--terrains: invalid choice: 'lava'"),
         (["report", "nowhere"], "not a study directory"),
     ],
 )

@@ -5,23 +5,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spotbench.envs.config import SENSING, TERRAINS
+from spotbench.commands.options import positive_int
+from spotbench.scenarios import SENSING, TERRAINS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="evaluate a run's final policy deterministically and write per-episode metrics")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--terrain", choices=TERRAINS, help="default: the run's own")
-    p.add_argument("--sensing", choices=SENSING, help="default: the run's own")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--randomize", dest="randomize", action="store_true", default=True, help="domain randomization on (default)")
-    group.add_argument("--nominal", dest="randomize", action="store_false", help="nominal physics")
+    p.add_argument("run_dir", type=Path, help="a finished training run (spotbench train --out)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="evaluation episodes, on fixed evaluation seeds")
+    p.add_argument("--terrain", choices=TERRAINS, help="terrain to evaluate on (default: the run's own)")
+    p.add_argument("--sensing", choices=SENSING, help="sensing to evaluate with (default: the run's own, the only one its policy reads)")
+    p.add_argument("--nominal", action="store_true", help="nominal physics instead of domain randomization")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from spotbench.evaluate.evaluator import evaluate_run, print_evaluation
 
-    print_evaluation(evaluate_run(args.run_dir, args.episodes, args.terrain, args.sensing, args.randomize))
+    print_evaluation(evaluate_run(args.run_dir, args.episodes, args.terrain, args.sensing, randomize=not args.nominal))
     return 0

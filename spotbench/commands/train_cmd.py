@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from spotbench.envs.config import SENSING, TERRAINS, scenario_name
+from spotbench.commands.options import positive_int, seed
 from spotbench.errors import UsageError
+from spotbench.scenarios import SENSING, TERRAINS, scenario_name
 from spotbench.train.hyperparams import ALGORITHMS
 
 
@@ -28,32 +29,28 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train ARS, SAC or PPO in one scenario with Table 1's hyperparameters")
-    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGORITHMS)}")
-    p.add_argument("--terrain", choices=TERRAINS, default="flat")
-    p.add_argument("--sensing", choices=SENSING, default="contact")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=4_000_000, help="environment-step budget (every step counts)")
+    p.add_argument("--algo", required=True, choices=ALGORITHMS, help="algorithm")
+    p.add_argument("--terrain", choices=TERRAINS, default="flat", help="training terrain")
+    p.add_argument("--sensing", choices=SENSING, default="contact", help="with or without the 4 foot-contact readings")
+    p.add_argument("--seed", type=seed, default=0, help="training seed")
+    p.add_argument("--steps", type=positive_int, default=4_000_000, help="environment-step budget (every step counts)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
-    p.add_argument("--workers", type=int, help="parallel environment workers (ARS rollouts, PPO); default: all cores")
-    p.add_argument("--eval-every", type=int, help="env steps between evaluations (default: budget / 20)")
-    p.add_argument("--eval-episodes", type=int, default=5)
-    p.add_argument("--horizon", type=int, help="episode length in control steps (default 500, the same for every algorithm)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE", help="override a Table 1 hyperparameter (recorded in config.json)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--workers", type=positive_int, help="parallel environment workers (ARS rollouts, PPO) (default: all cores)")
+    p.add_argument("--eval-every", type=positive_int, help="env steps between evaluations (default: budget / 20)")
+    p.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes per learning-curve point")
+    p.add_argument("--horizon", type=positive_int, help="episode length in control steps (default: 500, the same for every algorithm)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE", help="override a Table 1 hyperparameter (recorded in config.json); repeatable")
+    p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--force", action="store_true", help="delete an existing run directory and start over")
     p.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run directory")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from spotbench.train.runner import train
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be positive, got {args.workers}")
-    if args.horizon is not None and args.horizon < 1:
-        raise UsageError(f"--horizon must be positive, got {args.horizon}")
     path = train(
         args.algo,
         scenario_name(args.terrain, args.sensing),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 from spotbench.envs.config import scenario
 from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.fileio import atomic_path
 from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
 
 
@@ -54,10 +54,8 @@ def walk(terrain: str = "flat", seconds: float = 10.0, episodes: int = 3, seed: 
 def _write_gif(path: Path, frames: list[np.ndarray], fps: int) -> None:
     import imageio.v3 as iio
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=int(1000 / fps), loop=0)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=int(1000 / fps), loop=0)
 
 
 def print_walk(result: dict) -> None:

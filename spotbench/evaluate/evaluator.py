@@ -9,23 +9,19 @@ policy meets the same terrains, physics draws and sensor noise.
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
-from spotbench.envs.config import SENSING, TERRAINS, scenario_name
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.fileio import read_json, write_json
+from spotbench.scenarios import SENSING, TERRAINS, condition_name, parse_scenario, scenario_name
 from spotbench.train.policies import load_policy
-from spotbench.train.rundir import read_json, write_json
 from spotbench.train.runner import env_config_for
 
 EVAL_SEED_BASE = 3_000_000
-
-
-def condition_name(terrain: str, sensing: str, randomize: bool) -> str:
-    return f"{scenario_name(terrain, sensing)}-{'randomized' if randomize else 'nominal'}"
+RUN_CONFIG_KEYS = ("algo", "scenario", "seed", "env")
 
 
 def eval_path(out_dir: Path, terrain: str, sensing: str, randomize: bool) -> Path:
@@ -72,14 +68,21 @@ def evaluate_run(run_dir: Path, episodes: int = 10, terrain: str | None = None, 
     """Evaluate a finished run's final policy; terrain and sensing default to its own scenario.
     A policy's input size fixes its sensing: evaluating it under the other sensing is refused."""
     run_dir = Path(run_dir)
-    config = read_json(run_dir / "config.json")
-    own_terrain, _, own_sensing = config["scenario"].partition("-")
+    if not run_dir.is_dir():
+        raise UsageError(f"{run_dir} is not a run directory")
+    path = run_dir / "config.json"
+    config = read_json(path, keys=RUN_CONFIG_KEYS, what="a training run's config.json")
+    try:
+        own_terrain, own_sensing = parse_scenario(str(config["scenario"]))
+        horizon = int(config["env"]["horizon"])
+    except (ValueError, TypeError, KeyError):
+        raise UsageError(f"corrupt file {path}: no valid 'scenario' and 'env.horizon'") from None
     terrain = terrain or own_terrain
     sensing = sensing or own_sensing
     if sensing != own_sensing:
         raise UsageError(f"{run_dir} was trained with sensing {own_sensing!r}; its policy cannot read {sensing!r} observations")
     _check(terrain, sensing, episodes)
-    return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, config["env"]["horizon"], label=f"{config['algo']} seed {config['seed']}")
+    return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, horizon, label=f"{config['algo']} seed {config['seed']}")
 
 
 def evaluate_open_loop(out_dir: Path, terrain: str, sensing: str, randomize: bool = True, episodes: int = 10, horizon: int | None = None) -> Path:
@@ -87,15 +90,8 @@ def evaluate_open_loop(out_dir: Path, terrain: str, sensing: str, randomize: boo
     return run_evaluation(open_loop_policy(), out_dir, terrain, sensing, randomize, episodes, horizon, label="open-loop gait")
 
 
-def load_evaluation(path: Path) -> dict:
-    data = read_json(path)
-    if "summary" not in data or "episodes" not in data:
-        raise UsageError(f"corrupt evaluation file {path}: no summary/episodes")
-    return data
-
-
 def print_evaluation(path: Path) -> None:
-    data = json.loads(Path(path).read_text())
+    data = read_json(path)
     s = data["summary"]
     print(f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: {s['episodes']} episodes -> {path}")
     for key in ("return_mean", "return_std", "mean_forward_velocity", "distance", "energy", "mech_energy", "cost_of_transport", "smoothness", "posture", "slip", "fall_rate", "survival_time"):

@@ -1,176 +1,312 @@
-"""`spotbench report STUDY_DIR`: figures and report.md, our results beside the paper's."""
+"""`spotbench report STUDY_DIR`: figures and report.md, our results beside the paper's.
+
+The document is a sequence of sections (SECTIONS), each a function from the study's data to its
+Markdown lines, drawing its figure if it has one; the paper's claims are data (CLAIMS), tested by
+one function. Reads JSON and CSV, draws PNGs: it imports neither torch nor PyBullet.
+"""
 
 from __future__ import annotations
 
+import math
 import os
 import platform
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from spotbench.fileio import atomic_write_text
 from spotbench.report import figures
+from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, tasks
 from spotbench.report.data import StudyData, cross_condition, load_study, own_condition
-from spotbench.report.stats import iqm, probability_of_improvement, probability_of_improvement_ci, stratified_bootstrap_ci
-from spotbench.train.rundir import atomic_write_text
+from spotbench.report.stats import probability_of_improvement, probability_of_improvement_ci
 
 MIN_SEEDS_FOR_VERDICT = 3
-"""Below this many seeds per cell a bootstrap over seeds cannot bound anything honestly (with two
+"""Below this many runs per cell a bootstrap over seeds cannot bound anything honestly (with two
 runs every resample is one of three), so no claim is called supported or contradicted."""
+SEEDS_ADVISED = 5
+"""rliable's authors ask for at least 5 runs per task before reading much into an interval."""
 
-TABLE_METRICS = (
-    ("return_mean", "return", False),
-    ("mean_forward_velocity", "speed m/s", False),
-    ("slip", "slip m/s", True),
-    ("fall_rate", "fall rate", True),
-    ("energy", "Σu²/step", True),
-    ("mech_energy", "mech. energy J", True),
-    ("cost_of_transport", "CoT", True),
-    ("smoothness", "Σq̈²/step", True),
-    ("posture", "|roll|+|pitch| rad", True),
+
+@dataclass(frozen=True)
+class Metric:
+    key: str
+    """The evaluation summary's key (envs/rollout.py)."""
+    label: str
+    unit: str
+    lower_better: bool
+
+    @property
+    def heading(self) -> str:
+        return f"{self.label} ({self.unit})"
+
+
+METRICS = (
+    Metric("return_mean", "return", "Σ eq. 5 reward per episode", False),
+    Metric("mean_forward_velocity", "speed", "m/s", False),
+    Metric("slip", "foot slip", "m/s", True),
+    Metric("fall_rate", "fall rate", "fraction of episodes", True),
+    Metric("energy", "energy", "Σu² per step", True),
+    Metric("mech_energy", "mech. energy", "J per episode", True),
+    Metric("cost_of_transport", "cost of transport", "dimensionless", True),
+    Metric("smoothness", "smoothness", "Σq̈² per step, rad²/s⁴", True),
+    Metric("posture", "posture", "|roll|+|pitch|, rad", True),
+)
+METRIC = {m.key: m for m in METRICS}
+CURVE_RETURN = Metric("curve_return", "mean return over the learning curve", "Σ reward per episode", False)
+"""A run's mean evaluation return over its whole learning curve: how fast it got good."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper's section 5 that `best` is best on `metric`, over `scope`: 'flat-contact',
+    'all' (every scenario of the study) or 'rough' (rough-terrain scenarios, or, when the study
+    trained none, its flat-trained policies evaluated on rough terrain)."""
+
+    text: str
+    paper: str
+    best: str
+    metric: Metric
+    scope: str
+
+
+CLAIMS = (
+    Claim("ARS reaches the highest final return on flat terrain with contact sensing", "ARS 17.4, SAC 10.2, PPO 7.2", "ars", METRIC["return_mean"], "flat-contact"),
+    Claim("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", METRIC["slip"], "all"),
+    Claim("SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", METRIC["fall_rate"], "all"),
+    Claim("ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", METRIC["energy"], "all"),
+    Claim("SAC moves its joints most smoothly", "SAC 0.8, ARS 1.2, PPO 2.2", "sac", METRIC["smoothness"], "all"),
+    Claim("SAC performs best on rough terrain", "SAC highest (Fig. 5)", "sac", METRIC["return_mean"], "rough"),
+    Claim("ARS converges fastest", "ARS fastest in all panels of Fig. 2", "ars", CURVE_RETURN, "all"),
 )
 
 
-def _fmt(value: float) -> str:
-    if not np.isfinite(value):
-        return "n/a"
-    return f"{value:.3g}" if abs(value) < 1e4 else f"{value:.3e}"
+# --- formatting ---------------------------------------------------------------------------------
+def fmt(value: float, digits: int = 3) -> str:
+    """A number for people: `digits` significant figures in plain notation with thousands
+    separators (119,000, 0.0664), ∞ for an infinite value, "no data" for NaN."""
+    if math.isnan(value):
+        return "no data"
+    if math.isinf(value):
+        return "∞" if value > 0 else "−∞"
+    if value == 0:
+        return "0"
+    rounded = float(f"{value:.{digits - 1}e}")
+    decimals = digits - 1 - math.floor(math.log10(abs(rounded)))
+    if decimals > 6:
+        return f"{rounded:.{digits - 1}e}"
+    return f"{rounded:,.{max(0, decimals)}f}"
 
 
-def _cell(scores: list[float]) -> str:
-    if not scores:
-        return "—"
-    low, high = stratified_bootstrap_ci([scores])
-    return f"{_fmt(iqm(scores))} [{_fmt(low)}, {_fmt(high)}]"
+def fmt_estimate(e: Estimate) -> str:
+    return f"{fmt(e.value)} [{fmt(e.low)}, {fmt(e.high)}]" if e.has_data else "no data"
+
+
+def _fmt_probability(p: float, low: float, high: float) -> str:
+    return "no data" if math.isnan(p) else f"{p:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|---" * len(header) + "|", *("| " + " | ".join(r) + " |" for r in rows), ""]
 
 
 def _provenance(data: StudyData) -> str:
     spec = data.spec
-    overrides = "; ".join(f"{a}: {o}" for a, o in spec["hyperparams"].items() if o) or "none"
+    overrides = "; ".join(f"{a}: {o}" for a, o in spec.hyperparams.items() if o) or "none"
     return (
-        f"preset `{spec['preset']}`: {spec['steps']:,} env steps per run, {spec['seeds']} seeds, "
-        f"scenarios {', '.join(data.scenarios)}, {spec['horizon']}-step episodes, "
-        f"{spec['final_episodes']} evaluation episodes per condition; hyperparameters of Table 1 (with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
+        f"preset `{spec.preset}`: {spec.steps:,} env steps per run, {spec.seeds} seeds, scenarios {', '.join(data.scenarios)}, "
+        f"{spec.horizon}-step episodes, {spec.final_episodes} evaluation episodes per condition; hyperparameters of Table 1 "
+        f"(with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
     )
 
 
-def _tasks(data: StudyData, algo: str, metric: str, scenarios: list[str], sign: float, condition: Callable[[str], str] = own_condition) -> list[list[float]]:
-    return [[sign * v for v in data.scores(algo, sc, condition(sc), metric)] for sc in scenarios]
+def _caption(data: StudyData) -> str:
+    """The figures' own caption (a PNG may travel without the report)."""
+    return f"spotbench preset {data.spec.preset}: {data.spec.seeds} seeds x {data.spec.steps:,} env steps; IQM over seeds, 95 % stratified-bootstrap CI"
 
 
-def _poi_text(data: StudyData, a: str, b: str, metric: str, scenarios: list[str], lower_better: bool, condition: Callable[[str], str] = own_condition) -> tuple[float, float, float]:
-    sign = -1.0 if lower_better else 1.0
-    x, y = _tasks(data, a, metric, scenarios, sign, condition), _tasks(data, b, metric, scenarios, sign, condition)
-    return probability_of_improvement(x, y), *probability_of_improvement_ci(x, y)
+def _no_data_note(gaps: list[str]) -> list[str]:
+    return [f"No data (no finished run evaluated there, or summaries without the metric): {'; '.join(gaps)}.", ""] if gaps else []
 
 
-def _claim(data: StudyData, best: str, metric: str, scenarios: list[str], lower_better: bool, condition: Callable[[str], str] = own_condition) -> tuple[str, str]:
-    """Our numbers for a claim that `best` is best on `metric`, and a verdict from P(best > other)."""
-    algos = [a for a in data.spec["algos"] if a != best]
-    scenarios = [s for s in scenarios if s in data.scenarios]
-    if best not in data.spec["algos"] or not algos or not scenarios:
-        return "not in this study", "not tested"
-    ours = ", ".join(f"{a.upper()} {_fmt(iqm(sum(_tasks(data, a, metric, scenarios, 1.0, condition), [])))}" for a in data.spec["algos"])
-    verdicts = []
-    for other in algos:
-        p, low, high = _poi_text(data, best, other, metric, scenarios, lower_better, condition)
-        ours += f"; P({best.upper()} better than {other.upper()}) = {p:.2f} [{low:.2f}, {high:.2f}]"
-        verdicts.append("yes" if low > 0.5 else ("no" if high < 0.5 else "open"))
-    direction = "same direction as the paper" if all(v == "yes" for v in verdicts) else ("opposite direction" if any(v == "no" for v in verdicts) else "mixed")
-    if data.spec["seeds"] < MIN_SEEDS_FOR_VERDICT:
-        verdict = f"not resolved: {data.spec['seeds']} seeds (our data point the {direction})" if direction != "mixed" else f"not resolved: {data.spec['seeds']} seeds"
-    elif all(v == "yes" for v in verdicts):
-        verdict = "supported"
-    elif any(v == "no" for v in verdicts):
-        verdict = "contradicted"
-    else:
-        verdict = "not resolved at this budget and seed count"
-    return ours, verdict
+# --- claims -------------------------------------------------------------------------------------
+def verdict(intervals: Sequence[tuple[float, float]], runs: int) -> str:
+    """The verdict on "X is best" from the 95 % CIs of P(X better than Y), one per other algorithm
+    Y, with `runs` the fewest runs in any cell compared: supported when every interval lies above
+    0.5, contradicted when one lies below, otherwise not resolved; below MIN_SEEDS_FOR_VERDICT runs
+    only the direction the data point in."""
+    if not intervals or any(math.isnan(low) or math.isnan(high) for low, high in intervals):
+        return "no data"
+    above = [low > 0.5 for low, _ in intervals]
+    below = [high < 0.5 for _, high in intervals]
+    if runs < MIN_SEEDS_FOR_VERDICT:
+        if all(above):
+            return f"not resolved: {runs} runs per cell (our data point the same direction as the paper)"
+        if any(below):
+            return f"not resolved: {runs} runs per cell (our data point the opposite direction)"
+        return f"not resolved: {runs} runs per cell"
+    if all(above):
+        return "supported"
+    if any(below):
+        return "contradicted"
+    return "not resolved at this budget and seed count"
 
 
-def _curve_auc(data: StudyData, algo: str, scenario: str) -> list[float]:
-    """Mean evaluation return over the learning curve (a convergence-speed score)."""
-    out = []
-    for seed in range(data.spec["seeds"]):
-        run = data.runs.get((algo, scenario, seed))
-        if run and run.curve:
-            out.append(float(np.mean([r["return_mean"] for r in run.curve])))
-    return out
+def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], list[list[float]]], str]:
+    """Per algorithm, its runs' scores per scenario in the claim's scope; and a note on the scope."""
+    rough = [s for s in data.scenarios if s.startswith("rough")]
+    scenarios = {"flat-contact": [s for s in data.scenarios if s == "flat-contact"], "all": data.scenarios, "rough": rough}[claim.scope]
+    condition, note = own_condition, ""
+    if claim.scope == "rough" and not rough:
+        scenarios, condition, note = [s for s in data.scenarios if s.startswith("flat")], cross_condition, " (ours: flat-trained policies evaluated on rough terrain)"
+    if claim.metric is CURVE_RETURN:
+        return (lambda algo: [data.curve_scores(algo, sc) for sc in scenarios]), note
+    return (lambda algo: tasks(data, algo, claim.metric.key, scenarios, condition)), note
+
+
+def claim_row(data: StudyData, claim: Claim) -> list[str]:
+    """The claims table's row: the claim, the paper's numbers, ours (IQM per algorithm and the
+    probabilities of improvement) and the verdict."""
+    runs_of, note = _claim_tasks(data, claim)
+    runs = {a: runs_of(a) for a in data.spec.algos}
+    others = [a for a in data.spec.algos if a != claim.best]
+    if claim.best not in runs or not others or not any(runs[claim.best]):
+        return [claim.text + note, claim.paper, "not in this study", "not tested"]
+    sign = -1.0 if claim.metric.lower_better else 1.0
+    signed = {a: [[sign * v for v in t] for t in r] for a, r in runs.items()}
+    ours = [f"IQM {claim.metric.heading}: " + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())]
+    intervals = []
+    for other in others:
+        p = probability_of_improvement(signed[claim.best], signed[other])
+        low, high = probability_of_improvement_ci(signed[claim.best], signed[other])
+        ours.append(f"P({claim.best.upper()} better than {other.upper()}) = {_fmt_probability(p, low, high)}")
+        intervals.append((low, high))
+    fewest = min((len(t) for a in (claim.best, *others) for t in runs[a] if t), default=0)
+    return [claim.text + note, claim.paper, "; ".join(ours), verdict(intervals, fewest)]
+
+
+# --- sections -----------------------------------------------------------------------------------
+Section = Callable[[StudyData, Path], list[str]]
+
+
+def _setup(data: StudyData, out: Path) -> list[str]:
+    lines = ["## Set-up", "", f"- {_provenance(data)}."]
+    if data.wall_s is not None:
+        lines.append(
+            f"- Wall time of the study: {data.wall_s / 60:.1f} min on {os.cpu_count()} cores "
+            f"({platform.machine()}, {platform.system()}, Python {platform.python_version()})."
+        )
+    lines.append(
+        "- Every number below is the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval "
+        "in brackets (50,000 resamples); each seed's value is its mean over the evaluation episodes (deterministic policy, "
+        "fixed evaluation seeds shared by all algorithms). The open-loop gait (zero action) is evaluated on the same seeds."
+    )
+    lines.append(
+        "- ∞ is a value, not an error: the cost of transport of a robot that made no forward progress is infinite. It is "
+        "ranked with the other runs (the IQM trims it like any extreme run), never dropped. \"no data\" means no run was "
+        "evaluated there, or its evaluation lacks the metric."
+    )
+    if data.spec.seeds < SEEDS_ADVISED:
+        lines.append(
+            f"- With {data.spec.seeds} seeds per cell the bootstrap intervals understate the uncertainty (rliable's authors "
+            f"ask for at least {SEEDS_ADVISED} runs): read them as the spread of what was observed."
+        )
+    if data.missing:
+        lines.append(f"- Missing (not finished) runs, left out: {', '.join(data.missing)}.")
+    return [*lines, ""]
+
+
+def _learning_curves(data: StudyData, out: Path) -> list[str]:
+    figures.learning_curves(data, out / "fig2_learning_curves.png", _caption(data))
+    return ["## Learning curves (paper Figure 2)", "", "Evaluation return (Σ eq. 5 reward per episode) over environment steps.", "",
+            "![learning curves](fig2_learning_curves.png)", ""]
+
+
+def _final_performance(data: StudyData, out: Path) -> list[str]:
+    lines = ["## Final performance in the training scenario (randomized physics)", "", "Units in each column's heading.", ""]
+    gaps = []
+    for sc in data.scenarios:
+        cond = own_condition(sc)
+        rows = []
+        for algo in data.spec.algos:
+            cells = [estimate([data.scores(algo, sc, cond, m.key)]) for m in METRICS]
+            gaps += [f"{m.label} of {algo.upper()} in {sc}" for m, e in zip(METRICS, cells) if not e.has_data]
+            rows.append([algo.upper(), *(fmt_estimate(e) for e in cells)])
+        open_loop = [data.open_loop_score(sc, cond, m.key) for m in METRICS]
+        gaps += [f"{m.label} of the open-loop gait in {sc}" for m, v in zip(METRICS, open_loop) if math.isnan(v)]
+        rows.append(["open-loop gait", *(fmt(v) for v in open_loop)])
+        lines += [f"### {sc}", "", *_table(["policy", *(m.heading for m in METRICS)], rows)]
+    return lines + _no_data_note(gaps)
+
+
+def _improvement(data: StudyData, out: Path) -> list[str]:
+    lines = ["## Probability of improvement (return, all scenarios, stratified)", "",
+             "The probability (0 to 1) that a run of the row's algorithm has a higher final return than a run of the column's "
+             "in the same scenario, averaged over scenarios, with its 95 % CI.", ""]
+    rows = []
+    for a in data.spec.algos:
+        cells = []
+        for b in data.spec.algos:
+            x, y = tasks(data, a, "return_mean", data.scenarios), tasks(data, b, "return_mean", data.scenarios)
+            cells.append("—" if a == b else _fmt_probability(probability_of_improvement(x, y), *probability_of_improvement_ci(x, y)))
+        rows.append([a.upper(), *cells])
+    return lines + _table(["P(row > column)", *(a.upper() for a in data.spec.algos)], rows)
+
+
+def _stability(data: StudyData, out: Path) -> list[str]:
+    figures.slip_and_falls(data, out / "fig3_slip_fall.png", _caption(data))
+    return ["## Stability: foot slip and falls (paper Figure 3)", "", "Foot slip in m/s (horizontal speed of the feet in ground contact); "
+            "fall rate as the fraction of evaluation episodes that ended in a fall.", "", "![slip and falls](fig3_slip_fall.png)", ""]
+
+
+def _energy(data: StudyData, out: Path) -> list[str]:
+    figures.energy_and_smoothness(data, out / "fig4_energy_smoothness.png", _caption(data))
+    lines = [
+        "## Energy and smoothness (paper Figure 4)", "",
+        "Ratios (dimensionless) to a reference in the same scenario: the open-loop gait = 1 (top) and ARS = 1 as the paper did "
+        "(bottom). The open-loop gait is one deterministic policy evaluated on the runs' own episodes, so its value is a fixed "
+        "divisor and its intervals carry no reference uncertainty; with ARS = 1, each bootstrap resample also resamples ARS's "
+        "runs, so the intervals carry ARS's seed-to-seed spread. The paper's energy, Σu², is 0 for the open-loop gait, so only "
+        "the ARS normalization exists for it; mechanical energy is what the battery pays.", "",
+        "![energy and smoothness](fig4_energy_smoothness.png)", "",
+    ]
+    rows = []
+    for metric, title in figures.ENERGY_METRICS:
+        for reference in (OPEN_LOOP, "ars"):
+            if reference == "ars" and "ars" not in data.spec.algos:
+                continue
+            values = normalized(data, metric, reference)
+            rows.append([title, f"{reference} = 1", *(fmt_estimate(values[a]) if values[a].has_data else "not defined" for a in data.spec.algos)])
+    return lines + _table(["metric", "normalization", *(a.upper() for a in data.spec.algos)], rows)
+
+
+def _terrain(data: StudyData, out: Path) -> list[str]:
+    figures.terrain_performance(data, out / "fig5_terrain.png", _caption(data))
+    return ["## Terrain and sensing (paper Figure 5)", "", "Evaluation return (Σ eq. 5 reward per episode) of each policy in its "
+            "training scenario (randomized and nominal physics) and on the other terrain.", "", "![terrain performance](fig5_terrain.png)", ""]
+
+
+def _claims(data: StudyData, out: Path) -> list[str]:
+    lines = [
+        "## The paper's claims beside ours", "",
+        "Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with a CI above "
+        "0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; with fewer than "
+        f"{MIN_SEEDS_FOR_VERDICT} runs per cell no verdict is given, only the direction of our data. Returns are on different "
+        "scales (the paper gives no reward weights), so orderings are compared, not raw values. Units are those of the tables "
+        "above; convergence is scored by each run's mean evaluation return over its learning curve.", "",
+    ]
+    return lines + _table(["claim (paper)", "paper's numbers", "ours", "verdict"], [claim_row(data, c) for c in CLAIMS])
+
+
+SECTIONS: tuple[Section, ...] = (_setup, _learning_curves, _final_performance, _improvement, _stability, _energy, _terrain, _claims)
 
 
 def write_report(study_dir: Path) -> Path:
+    """Read a study, draw its figures and write report.md into STUDY_DIR/report/; returns its path."""
     data = load_study(study_dir)
     out = Path(study_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
-    prov = _provenance(data)
-    figures.learning_curves(data, out / "fig2_learning_curves.png", prov)
-    figures.slip_and_falls(data, out / "fig3_slip_fall.png", prov)
-    figures.energy_and_smoothness(data, out / "fig4_energy_smoothness.png", prov)
-    figures.terrain_performance(data, out / "fig5_terrain.png", prov)
-    lines = [f"# spotbench study report: `{data.spec['preset']}`", ""]
-    lines += ["## Set-up", "", f"- {prov}."]
-    if data.wall_s is not None:
-        lines.append(f"- Wall time of the study: {data.wall_s / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, {platform.system()}, Python {platform.python_version()}).")
-    lines.append("- Every number below is the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval in brackets; each seed's value is its mean over the evaluation episodes (deterministic policy, fixed evaluation seeds shared by all algorithms). The open-loop gait (zero action) is evaluated on the same seeds.")
-    if data.spec["seeds"] < 5:
-        lines.append(f"- With {data.spec['seeds']} seeds per cell the bootstrap intervals understate the uncertainty (rliable's authors ask for at least 5 runs): read them as the spread of what was observed.")
-    if data.missing:
-        lines.append(f"- Missing (not finished) runs, left out: {', '.join(data.missing)}.")
-    lines += ["", "## Learning curves (paper Figure 2)", "", "![learning curves](fig2_learning_curves.png)", "", f"*{prov}.*", ""]
-
-    lines += ["## Final performance in the training scenario (randomized physics)", ""]
-    for sc in data.scenarios:
-        cond = own_condition(sc)
-        lines += [f"### {sc}", "", "| policy | " + " | ".join(t for _, t, _ in TABLE_METRICS) + " |", "|---" * (len(TABLE_METRICS) + 1) + "|"]
-        for algo in data.spec["algos"]:
-            lines.append(f"| {algo.upper()} | " + " | ".join(_cell(data.scores(algo, sc, cond, m)) for m, _, _ in TABLE_METRICS) + " |")
-        ol = data.open_loop.get(sc, {}).get(cond, {})
-        lines.append("| open-loop gait | " + " | ".join(_fmt(ol.get(m, np.nan)) for m, _, _ in TABLE_METRICS) + " |")
-        lines += ["", f"*{prov}.*", ""]
-
-    lines += ["## Probability of improvement (return, all scenarios, stratified)", "", "| P(row > column) | " + " | ".join(a.upper() for a in data.spec["algos"]) + " |", "|---" * (len(data.spec["algos"]) + 1) + "|"]
-    for a in data.spec["algos"]:
-        cells = []
-        for b in data.spec["algos"]:
-            if a == b:
-                cells.append("—")
-            else:
-                p, low, high = _poi_text(data, a, b, "return_mean", data.scenarios, False)
-                cells.append(f"{p:.2f} [{low:.2f}, {high:.2f}]")
-        lines.append(f"| {a.upper()} | " + " | ".join(cells) + " |")
-    lines += ["", f"*{prov}.*", ""]
-
-    lines += ["## Stability: foot slip and falls (paper Figure 3)", "", "![slip and falls](fig3_slip_fall.png)", "", f"*{prov}.*", ""]
-    lines += ["## Energy and smoothness (paper Figure 4)", "", "Normalized per scenario to the open-loop gait = 1 (top) and to ARS = 1 as the paper did (bottom). The paper's energy, Σu², is 0 for the open-loop gait, so only the ARS normalization exists for it; mechanical energy is what the battery pays.", "", "![energy and smoothness](fig4_energy_smoothness.png)", ""]
-    lines += ["| metric | normalization | " + " | ".join(a.upper() for a in data.spec["algos"]) + " |", "|---|---|" + "---|" * len(data.spec["algos"])]
-    for metric, title in figures.ENERGY_METRICS:
-        for reference in ("open-loop", "ars"):
-            values = figures.normalized(data, metric, reference) if (reference == "open-loop" or "ars" in data.spec["algos"]) else {}
-            lines.append(f"| {title} | {reference} = 1 | " + " | ".join((f"{_fmt(values[a][0])} [{_fmt(values[a][1])}, {_fmt(values[a][2])}]" if a in values else "n/a") for a in data.spec["algos"]) + " |")
-    lines += ["", f"*{prov}.*", ""]
-    lines += ["## Terrain and sensing (paper Figure 5)", "", "Each policy in its training scenario (randomized and nominal physics) and on the other terrain.", "", "![terrain performance](fig5_terrain.png)", "", f"*{prov}.*", ""]
-
-    flat = [s for s in data.scenarios if s == "flat-contact"]
-    rough = [s for s in data.scenarios if s.startswith("rough")]
-    # Without rough-terrain training, the rough claim is tested on flat-trained policies on rough.
-    rough_condition, rough_note = (own_condition, "") if rough else (cross_condition, " (ours: flat-trained policies evaluated on rough terrain)")
-    rough = rough or data.scenarios
-    claims = [
-        ("ARS reaches the highest final return on flat terrain with contact sensing", "ARS 17.4, SAC 10.2, PPO 7.2", "ars", "return_mean", flat, False),
-        ("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", "slip", data.scenarios, True),
-        ("SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", "fall_rate", data.scenarios, True),
-        ("ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", "energy", data.scenarios, True),
-        ("SAC moves its joints most smoothly", "SAC 0.8, ARS 1.2, PPO 2.2", "sac", "smoothness", data.scenarios, True),
-    ]
-    lines += ["## The paper's claims beside ours", "", f"Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with a CI above 0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; with fewer than {MIN_SEEDS_FOR_VERDICT} seeds no verdict is given, only the direction of our data. Returns are on different scales (the paper gives no reward weights), so orderings are compared, not raw values.", "", "| claim (paper) | paper's numbers | ours | verdict |", "|---|---|---|---|"]
-    for text, paper, best, metric, scs, lower in claims:
-        ours, verdict = _claim(data, best, metric, scs, lower)
-        lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
-    ours, verdict = _claim(data, "sac", "return_mean", rough, False, rough_condition)
-    lines.append(f"| SAC performs best on rough terrain{rough_note} | SAC highest (Fig. 5) | {ours} | {verdict} |")
-    conv = [(a, sum((_curve_auc(data, a, s) for s in data.scenarios), [])) for a in data.spec["algos"]]
-    conv_text = ", ".join(f"{a.upper()} {_fmt(iqm(v))}" for a, v in conv)
-    lines.append(f"| ARS converges fastest | ARS fastest in all panels of Fig. 2 | mean evaluation return over the curve: {conv_text} | {'consistent' if conv and max(conv, key=lambda t: iqm(t[1]))[0] == 'ars' else 'not consistent'} (descriptive) |")
-    lines += ["", f"*{prov}.*", ""]
-    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    lines = [f"# spotbench study report: `{data.spec.preset}`", ""]
+    for section in SECTIONS:
+        lines += section(data, out)
+    atomic_write_text(out / "report.md", "\n".join(lines).rstrip("\n") + "\n")
     return out / "report.md"

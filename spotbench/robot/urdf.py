@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from spotbench.fileio import atomic_write_text
 from spotbench.robot import spec
 
 URDF_PATH = Path(__file__).with_name("data") / "spotmicro.urdf"
@@ -86,10 +87,7 @@ def urdf_text() -> str:
 
 def write_urdf(path: Path = URDF_PATH) -> Path:
     """Write the URDF atomically (temporary name, then rename) and return its path."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(urdf_text())
-    tmp.replace(path)
+    atomic_write_text(path, urdf_text())
     return path
 
 

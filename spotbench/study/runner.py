@@ -1,10 +1,5 @@
-"""Run a study: plan its jobs from a spec, record the spec, execute, show progress.
-
-Layout of a study directory:
-    study.json                          the spec (what ran, with which budgets)
-    runs/<algo>/<scenario>/seed<k>/     one training run each, with its eval/ files
-    open-loop/<scenario>/eval/          the reference gait, evaluated the same way
-"""
+"""Run a study: plan its jobs from a spec, record the spec, execute, show progress. The layout of
+a study directory is in study/layout.py."""
 
 from __future__ import annotations
 
@@ -15,17 +10,10 @@ from pathlib import Path
 
 from spotbench.errors import UsageError
 from spotbench.study.executor import Executor, LocalExecutor
+from spotbench.fileio import write_json
 from spotbench.study.jobs import Job, conditions_for
+from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
 from spotbench.study.spec import StudySpec
-from spotbench.train.rundir import write_json
-
-
-def run_dir(study_dir: Path, algo: str, scenario: str, seed: int) -> Path:
-    return Path(study_dir) / "runs" / algo / scenario / f"seed{seed}"
-
-
-def open_loop_dir(study_dir: Path, scenario: str) -> Path:
-    return Path(study_dir) / "open-loop" / scenario
 
 
 def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
@@ -46,26 +34,19 @@ def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
     return jobs
 
 
-def load_spec(study_dir: Path) -> dict:
-    path = Path(study_dir) / "study.json"
-    if not path.is_file():
-        raise UsageError(f"{study_dir} is not a study directory (no study.json)")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"corrupt {path}: {exc}") from None
-
-
 def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True) -> Path:
     """Run (or continue) a study. A study directory keeps its first spec: rerunning it with a
     different grid or budget is refused rather than mixing results."""
     study_dir = Path(study_dir)
+    if study_dir.exists() and not study_dir.is_dir():
+        raise UsageError(f"{study_dir} is a file, not a study directory")
+    wall_times(study_dir)  # a corrupt timing.json stops the study now, not after its last job
     record = spec.as_dict()
-    spec_path = study_dir / "study.json"
+    spec_path = study_dir / SPEC_FILE
     if spec_path.is_file():
-        previous = load_spec(study_dir)
-        if json.loads(json.dumps(record)) != previous:
-            changed = sorted(k for k in record if json.loads(json.dumps(record[k])) != previous.get(k))
+        record, previous = json.loads(json.dumps(record)), json.loads(json.dumps(load_spec(study_dir).as_dict()))
+        if record != previous:
+            changed = sorted(k for k in record if record[k] != previous[k])
             raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
     else:
         write_json(spec_path, record)
@@ -90,8 +71,5 @@ def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None
     finally:
         if bar is not None:
             bar.close()
-    timing_path = study_dir / "timing.json"
-    timings = json.loads(timing_path.read_text()) if timing_path.is_file() else {"sessions": []}
-    timings["sessions"].append({"wall_s": time.time() - start, "cores": cores})
-    write_json(timing_path, timings)
+    record_session(study_dir, time.time() - start, cores)
     return study_dir

@@ -15,10 +15,10 @@ it is evaluated. Two presets:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from spotbench.envs.config import SENSING, TERRAINS, scenario_name
+from spotbench.scenarios import SENSING, TERRAINS, scenario_name
 from spotbench.errors import UsageError
 from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
 
@@ -62,6 +62,20 @@ class StudySpec:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, record: Any, source: str = "study spec") -> StudySpec:
+        """The inverse of as_dict (JSON lists become tuples); a UsageError naming `source` when
+        `record` is not a spec of this version."""
+        names = {f.name for f in fields(cls)}
+        required = names - {"workers", "hyperparams"}
+        if not isinstance(record, dict) or not names >= set(record) >= required:
+            keys = sorted(record) if isinstance(record, dict) else type(record).__name__
+            raise UsageError(f"{source} is not a study spec: expected the keys {', '.join(sorted(names))}, got {keys}")
+        try:
+            return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
+        except (TypeError, ValueError, AttributeError, UsageError) as exc:
+            raise UsageError(f"{source} is not a valid study spec: {exc}") from None
 
 
 PRESETS: dict[str, StudySpec] = {

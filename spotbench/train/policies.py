@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -48,14 +49,15 @@ def load_policy(run_dir: Path) -> Policy:
         raise UsageError(f"cannot load the model in {run_dir}: {exc}") from exc
     normalizer = None
     if (run_dir / NORMALIZER_FILE).is_file():
-        normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
+        try:
+            normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
+        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError, IndexError, KeyError) as exc:
+            raise UsageError(f"cannot load the observation filter {run_dir / NORMALIZER_FILE}: {exc!r}") from None
     return policy_from_model(model, normalizer)
 
 
 def load_normalizer(path: Path) -> VecNormalize:
     """A saved observation filter, frozen (no more updates), without an environment."""
-    import pickle
-
     with open(path, "rb") as f:
         normalizer = pickle.load(f)
     normalizer.training = False

@@ -14,40 +14,16 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from spotbench.errors import UsageError
+from spotbench.fileio import atomic_write_text, read_json, write_json
+
 CURVE_FIELDS = ("env_steps", "wall_s", "return_mean", "return_std", "distance_mean", "fall_rate", "baseline_return")
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write via a temporary file in the same directory, fsync, then rename over `path`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
-
-
-def write_json(path: Path, data: Any) -> None:
-    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
-
-
-def read_json(path: Path) -> Any:
-    from spotbench.errors import UsageError
-
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise UsageError(f"missing file {path}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UsageError(f"corrupt file {path}: {exc}") from None
 
 
 class RunDir:
@@ -64,21 +40,32 @@ class RunDir:
 
     def state(self) -> str:
         """'new' (nothing there), 'finished', or 'interrupted'."""
+        if self.path.exists() and not self.path.is_dir():
+            raise UsageError(f"{self.path} is a file, not a run directory")
         if not self.path.exists() or not any(self.path.iterdir()):
             return "new"
         if self.status.is_file():
             try:
-                if json.loads(self.status.read_text()).get("state") == "finished":
-                    return "finished"
-            except (json.JSONDecodeError, UnicodeDecodeError):
-                pass
+                status = read_json(self.status)
+            except UsageError:  # an unreadable status is not a finished run
+                status = None
+            if isinstance(status, dict) and status.get("state") == "finished":
+                return "finished"
         return "interrupted"
 
     def curve_rows(self) -> list[dict[str, float]]:
+        """The learning curve so far (empty when none was written); a one-line error when the file
+        is not a learning curve."""
         if not self.curve.is_file():
             return []
-        with open(self.curve, newline="") as f:
-            return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        try:
+            with open(self.curve, newline="", encoding="utf-8") as f:
+                reader = csv.DictReader(f)
+                if reader.fieldnames is not None and not set(CURVE_FIELDS) <= set(reader.fieldnames):
+                    raise UsageError(f"{self.curve} is not a learning curve: its columns are not {', '.join(CURVE_FIELDS)}")
+                return [{k: float(row[k]) for k in CURVE_FIELDS} for row in reader]
+        except (ValueError, TypeError, UnicodeDecodeError, csv.Error) as exc:
+            raise UsageError(f"corrupt file {self.curve}: {exc}") from None
 
     def write_curve(self, rows: list[dict[str, float]]) -> None:
         buf = io.StringIO()

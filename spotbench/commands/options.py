@@ -1,0 +1,54 @@
+"""What every subcommand's options share: value types whose errors a person understands, and the
+help format that shows each option's default.
+
+argparse words a type function's ValueError as "invalid <function name> value"; these raise
+ArgumentTypeError instead, so the message says what was expected ("--seconds: 'abc' is not a
+positive number").
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends "(default: ...)" to every option that has a default worth showing (not None, an
+    off flag or an empty list), a list as its words; choices are shown by argparse itself."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default in (None, False, []) or action.default is argparse.SUPPRESS or not action.option_strings:
+            return action.help
+        if isinstance(action.default, (list, tuple)):
+            return f"{action.help} (default: {' '.join(map(str, action.default))})"
+        return super()._get_help_string(action)
+
+
+def _number(text: str, kind: type, description: str) -> float | int:
+    try:
+        return kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {description}") from None
+
+
+def positive_int(text: str) -> int:
+    """A whole number of at least 1 (steps, episodes, workers, seeds)."""
+    value = int(_number(text, int, "a positive whole number"))
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
+    return value
+
+
+def seed(text: str) -> int:
+    """A random seed: a whole number of at least 0 (numpy refuses negative seeds)."""
+    value = int(_number(text, int, "a seed (a whole number, 0 or more)"))
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed (a whole number, 0 or more)")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number above 0 (durations)."""
+    value = float(_number(text, float, "a positive number"))
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
+    return value

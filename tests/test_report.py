@@ -1,0 +1,223 @@
+"""The report on study directories written here by hand, file by file, in the layout that
+`spotbench study` leaves (study/layout.py, train/rundir.py, evaluate/evaluator.py): its sections,
+numbers and units, the claims' verdicts, non-finite metrics, bad files, and what it imports."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+from spotbench.cli import main
+from spotbench.report.build import CLAIMS, claim_row, fmt, verdict, write_report
+from spotbench.report.data import load_study
+
+ALGOS = ("ars", "sac", "ppo")
+CONDITIONS = ("flat-contact-randomized", "flat-contact-nominal", "rough-contact-randomized")
+RETURNS = {"ars": 35.0, "sac": 10.0, "ppo": 20.0}
+
+
+def _summary(algo: str, seed: int, condition: str) -> dict[str, float]:
+    """Plausible numbers of the sizes a real study gives (smoothness ~1e5, energy ~1e-2)."""
+    base = RETURNS.get(algo, 30.0) - (40.0 if condition.startswith("rough") else 0.0)
+    return {
+        "episodes": 5, "return_mean": base + seed, "return_std": 2.0, "fall_rate": 0.2 if algo == "sac" else 0.0,
+        "mean_forward_velocity": 0.2 + 0.01 * seed, "distance": 2.0, "energy": 0.0 if algo == "open-loop" else 0.01 + 0.001 * seed,
+        "mech_energy": 54.0 + seed, "cost_of_transport": 2.5 + 0.1 * seed, "smoothness": 119_100.0 + 1000 * seed,
+        "posture": 0.09, "slip": {"sac": 0.05, "ars": 0.07}.get(algo, 0.09) + 0.001 * seed, "survival_time": 4.0,
+    }  # fmt: skip
+
+
+def _write_eval(folder: Path, condition: str, summary: dict[str, float]) -> None:
+    terrain, sensing, physics = condition.split("-", 1)[0], "contact", condition.rsplit("-", 1)[1]
+    record = {"policy": folder.name, "terrain": terrain, "sensing": sensing, "randomize": physics == "randomized",
+              "horizon": 200, "summary": summary, "episodes": []}  # fmt: skip
+    (folder / "eval").mkdir(parents=True, exist_ok=True)
+    (folder / "eval" / f"{condition}.json").write_text(json.dumps(record, indent=2))
+
+
+def make_study(root: Path, seeds: int = 3, summary=_summary) -> Path:
+    """A finished flat-contact study of ARS, SAC and PPO: study.json, timing.json, every run's
+    status, learning curve and evaluations, and the open-loop gait's evaluations."""
+    spec = {"preset": "quick", "algos": list(ALGOS), "terrains": ["flat"], "sensing": ["contact"], "seeds": seeds,
+            "steps": 30_000, "horizon": 200, "eval_points": 3, "curve_episodes": 3, "final_episodes": 5, "workers": 1,
+            "hyperparams": {}}  # fmt: skip
+    root.mkdir(parents=True)
+    (root / "study.json").write_text(json.dumps(spec, indent=2))
+    (root / "timing.json").write_text(json.dumps({"sessions": [{"wall_s": 1409.9, "cores": 2}]}))
+    for condition in CONDITIONS:
+        _write_eval(root / "open-loop" / "flat-contact", condition, _summary("open-loop", 0, condition))
+    for algo in ALGOS:
+        for seed in range(seeds):
+            run = root / "runs" / algo / "flat-contact" / f"seed{seed}"
+            run.mkdir(parents=True)
+            (run / "status.json").write_text(json.dumps({"state": "finished", "env_steps": 30_000, "wall_s": 300.0}))
+            curve = ["env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return"]
+            curve += [f"{k * 10_000},{k * 100.0},{RETURNS[algo] * k / 3 + seed},1.5,1.0,0,29.7" for k in range(1, 4)]
+            (run / "learning_curve.csv").write_text("\n".join(curve) + "\n")
+            for condition in CONDITIONS:
+                values = summary(algo, seed, condition)
+                if values is not None:
+                    _write_eval(run, condition, values)
+    return root
+
+
+def _report(study: Path) -> str:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "All-NaN slice" and the like are failures here
+        return write_report(study).read_text()
+
+
+def test_report_has_every_section_with_units_and_numbers_for_people(tmp_path):
+    text = _report(make_study(tmp_path / "study"))
+    report = tmp_path / "study" / "report"
+    for fig in ("fig2_learning_curves.png", "fig3_slip_fall.png", "fig4_energy_smoothness.png", "fig5_terrain.png"):
+        assert (report / fig).stat().st_size > 10_000 and f"]({fig})" in text
+    for heading in ("Set-up", "Learning curves", "Final performance", "Probability of improvement", "foot slip and falls",
+                    "Energy and smoothness", "Terrain and sensing", "claims beside ours"):  # fmt: skip
+        assert f"## {heading}" in text or heading in text
+    assert text.count("30,000 env steps per run, 3 seeds") == 1  # the preset is said once
+    assert "e+0" not in text and "e-0" not in text
+    assert "| ARS | 36.0 [35.0, 37.0] |" in text  # return IQM [CI] of 35, 36, 37
+    assert "120,000 [119,000, 121,000]" in text  # smoothness, not 1.201e+05
+    for unit in ("(m/s)", "(fraction of episodes)", "(J per episode)", "(Σ eq. 5 reward per episode)", "rad²/s⁴", "dimensionless"):
+        assert unit in text
+    for claim in CLAIMS:
+        assert claim.text in text
+    assert "23.5 min" in text
+
+
+def test_infinite_cost_of_transport_is_ranked_not_dropped(tmp_path):
+    def standing_sac(algo, seed, condition):
+        s = _summary(algo, seed, condition)
+        if algo == "sac" and seed < 2:
+            s["cost_of_transport"] = float("inf")  # the evaluator's value for no forward progress
+        return s
+
+    text = _report(make_study(tmp_path / "study", summary=standing_sac))
+    sac_row = next(line for line in text.splitlines() if line.startswith("| SAC |"))
+    assert "| ∞ [2.70, ∞] |" in sac_row  # IQM of (inf, inf, 2.7) over 3 runs trims nothing
+    assert "no data" not in sac_row
+
+
+def test_a_metric_without_data_is_named_in_words(tmp_path):
+    def old_ppo(algo, seed, condition):
+        s = _summary(algo, seed, condition)
+        if algo == "ppo":
+            del s["mech_energy"]
+        return s
+
+    text = _report(make_study(tmp_path / "study", summary=old_ppo))
+    assert "mech. energy of PPO in flat-contact" in text
+    assert "| PPO |" in text and "no data" in next(line for line in text.splitlines() if line.startswith("| PPO |"))
+
+
+@pytest.mark.parametrize(
+    "value,text",
+    [(119_100.0, "119,000"), (0.0664, "0.0664"), (35.64, "35.6"), (9.996, "10.0"), (-269.4, "-269"), (0.0, "0"),
+     (1.5e-9, "1.50e-09"), (float("inf"), "∞"), (float("-inf"), "−∞"), (float("nan"), "no data")],
+)  # fmt: skip
+def test_numbers_are_formatted_for_people(value, text):
+    assert fmt(value) == text
+
+
+@pytest.mark.parametrize(
+    "intervals,runs,expected",
+    [
+        ([(0.6, 0.9), (0.55, 1.0)], 5, "supported"),
+        ([(0.6, 0.9), (0.1, 0.45)], 5, "contradicted"),
+        ([(0.6, 0.9), (0.4, 0.8)], 5, "not resolved at this budget and seed count"),
+        ([(1.0, 1.0), (0.9, 1.0)], 2, "not resolved: 2 runs per cell (our data point the same direction as the paper)"),
+        ([(0.0, 0.0), (0.9, 1.0)], 2, "not resolved: 2 runs per cell (our data point the opposite direction)"),
+        ([(0.3, 0.9)], 2, "not resolved: 2 runs per cell"),
+        ([(float("nan"), float("nan"))], 5, "no data"),
+        ([], 5, "no data"),
+    ],
+)
+def test_verdict_logic(intervals, runs, expected):
+    assert verdict(intervals, runs) == expected
+
+
+def test_claims_are_judged_in_the_right_direction(tmp_path):
+    data = load_study(make_study(tmp_path / "five", seeds=5))
+    final_return, slip, rough = CLAIMS[0], CLAIMS[1], CLAIMS[5]
+    assert claim_row(data, final_return)[3] == "supported"  # ARS 35+ against 10 and 20
+    assert claim_row(data, slip)[3] == "supported"  # lower is better: SAC's 0.05 beats 0.07 and 0.09
+    row = claim_row(data, rough)  # no rough training: flat-trained policies on rough terrain
+    assert "flat-trained policies evaluated on rough terrain" in row[0] and row[3] == "contradicted"
+    assert "IQM return (Σ eq. 5 reward per episode): ARS -3.00, SAC -28.0, PPO -18.0" in row[2]
+
+
+def test_report_imports_neither_torch_nor_pybullet(tmp_path):
+    study = make_study(tmp_path / "study", seeds=2)
+    code = (
+        "import sys; from spotbench.cli import main; rc = main(['report', sys.argv[1]]);"
+        "print(rc, sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib', 'pybullet') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(study)], capture_output=True, text=True, timeout=300)
+    assert out.stdout.split("\n")[-2] == "0 []", out.stdout + out.stderr
+    assert "pybullet build time" not in out.stderr and "Warning" not in out.stderr
+
+
+def _rewrite(relative: str, text: str):
+    def change(study: Path) -> None:
+        (study / relative).write_text(text)
+
+    return change
+
+
+SEED0 = "runs/ars/flat-contact/seed0"
+
+
+@pytest.mark.parametrize(
+    "change,needle",
+    [
+        (_rewrite("timing.json", '{"sessions": [{"wall_s": 1'), "corrupt file"),
+        (_rewrite("timing.json", "[1, 2]"), "expected an object"),
+        (_rewrite("timing.json", '{"sessions": [{"cores": 2}]}'), "numeric 'wall_s'"),
+        (_rewrite(f"{SEED0}/learning_curve.csv", "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n"),
+         "no learning-curve point"),
+        (_rewrite(f"{SEED0}/learning_curve.csv", ""), "no learning-curve point"),
+        (lambda study: (study / SEED0 / "learning_curve.csv").unlink(), "no learning-curve point"),
+        (_rewrite(f"{SEED0}/learning_curve.csv", "a,b\n1,2\n"), "is not a learning curve"),
+        (_rewrite(f"{SEED0}/learning_curve.csv", "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n"
+                  "1,2,x,4,5,6,7\n"), "corrupt file"),
+        (_rewrite("study.json", ""), "empty file"),
+        (_rewrite("study.json", '{"algo": "ars", "scenario": "flat-contact"}'), "is not a study spec"),
+        (_rewrite("study.json", json.dumps({"preset": "q", "algos": ["dqn"], "terrains": ["flat"], "sensing": ["contact"],
+                  "seeds": 2, "steps": 1, "horizon": 1, "eval_points": 1, "curve_episodes": 1, "final_episodes": 1})),
+         "unknown algos"),
+        (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"hello": 1}'), "has no 'summary'"),
+        (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"summary": '), "corrupt file"),
+        (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"summary": {"slip": "fast"}}'), "not a number"),
+        (lambda study: (study / "open-loop/flat-contact/eval/flat-contact-nominal.json").write_bytes(b"\xff\xfe"), "not UTF-8"),
+        (lambda study: [(p / "status.json").unlink() for p in study.glob("runs/*/*/*")], "no finished runs"),
+    ],
+)  # fmt: skip
+def test_bad_study_files_are_one_line_errors_naming_the_file(tmp_path, capsys, change, needle):
+    study = make_study(tmp_path / "study", seeds=2)
+    change(study)
+    assert main(["report", str(study)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("spotbench: error:") and needle in err[0], err
+    assert str(study) in err[0]
+    assert not (study / "report" / "report.md").exists()
+
+
+@pytest.mark.parametrize("target", ["nowhere", "a-file"])
+def test_report_on_something_that_is_not_a_study(tmp_path, capsys, target):
+    (tmp_path / "a-file").write_text("hello")
+    assert main(["report", str(tmp_path / target)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a study directory" in err[0]
+
+
+def test_foreign_files_beside_the_study_are_ignored(tmp_path):
+    study = make_study(tmp_path / "study", seeds=2)
+    (study / "notes.json").write_text("not json")
+    (study / SEED0 / "eval" / "my-analysis.json").write_text("[]")
+    assert "## Set-up" in _report(study)
