@@ -54,10 +54,13 @@ def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside `path` to write to; renamed over `path` when the block succeeds,
     deleted when it fails. For writers that want a file name (savefig, imageio)."""
     path = Path(path)
+    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise UsageError(f"cannot write {path}: {blocking} is a file, not a directory")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(f"cannot write {path}: {exc.strerror} ({exc.filename})") from None
+        raise UsageError(f"cannot write {path}: {exc.strerror}") from None
     if path.is_dir():
         raise UsageError(f"cannot write {path}: it is a directory")
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")

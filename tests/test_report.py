@@ -25,17 +25,33 @@ def _summary(algo: str, seed: int, condition: str) -> dict[str, float]:
     """Plausible numbers of the sizes a real study gives (smoothness ~1e5, energy ~1e-2)."""
     base = RETURNS.get(algo, 30.0) - (40.0 if condition.startswith("rough") else 0.0)
     return {
-        "episodes": 5, "return_mean": base + seed, "return_std": 2.0, "fall_rate": 0.2 if algo == "sac" else 0.0,
-        "mean_forward_velocity": 0.2 + 0.01 * seed, "distance": 2.0, "energy": 0.0 if algo == "open-loop" else 0.01 + 0.001 * seed,
-        "mech_energy": 54.0 + seed, "cost_of_transport": 2.5 + 0.1 * seed, "smoothness": 119_100.0 + 1000 * seed,
-        "posture": 0.09, "slip": {"sac": 0.05, "ars": 0.07}.get(algo, 0.09) + 0.001 * seed, "survival_time": 4.0,
-    }  # fmt: skip
+        "episodes": 5,
+        "return_mean": base + seed,
+        "return_std": 2.0,
+        "fall_rate": 0.2 if algo == "sac" else 0.0,
+        "mean_forward_velocity": 0.2 + 0.01 * seed,
+        "distance": 2.0,
+        "energy": 0.0 if algo == "open-loop" else 0.01 + 0.001 * seed,
+        "mech_energy": 54.0 + seed,
+        "cost_of_transport": 2.5 + 0.1 * seed,
+        "smoothness": 119_100.0 + 1000 * seed,
+        "posture": 0.09,
+        "slip": {"sac": 0.05, "ars": 0.07}.get(algo, 0.09) + 0.001 * seed,
+        "survival_time": 4.0,
+    }
 
 
 def _write_eval(folder: Path, condition: str, summary: dict[str, float]) -> None:
     terrain, sensing, physics = condition.split("-", 1)[0], "contact", condition.rsplit("-", 1)[1]
-    record = {"policy": folder.name, "terrain": terrain, "sensing": sensing, "randomize": physics == "randomized",
-              "horizon": 200, "summary": summary, "episodes": []}  # fmt: skip
+    record = {
+        "policy": folder.name,
+        "terrain": terrain,
+        "sensing": sensing,
+        "randomize": physics == "randomized",
+        "horizon": 200,
+        "summary": summary,
+        "episodes": [],
+    }
     (folder / "eval").mkdir(parents=True, exist_ok=True)
     (folder / "eval" / f"{condition}.json").write_text(json.dumps(record, indent=2))
 
@@ -43,9 +59,20 @@ def _write_eval(folder: Path, condition: str, summary: dict[str, float]) -> None
 def make_study(root: Path, seeds: int = 3, summary=_summary) -> Path:
     """A finished flat-contact study of ARS, SAC and PPO: study.json, timing.json, every run's
     status, learning curve and evaluations, and the open-loop gait's evaluations."""
-    spec = {"preset": "quick", "algos": list(ALGOS), "terrains": ["flat"], "sensing": ["contact"], "seeds": seeds,
-            "steps": 30_000, "horizon": 200, "eval_points": 3, "curve_episodes": 3, "final_episodes": 5, "workers": 1,
-            "hyperparams": {}}  # fmt: skip
+    spec = {
+        "preset": "quick",
+        "algos": list(ALGOS),
+        "terrains": ["flat"],
+        "sensing": ["contact"],
+        "seeds": seeds,
+        "steps": 30_000,
+        "horizon": 200,
+        "eval_points": 3,
+        "curve_episodes": 3,
+        "final_episodes": 5,
+        "workers": 1,
+        "hyperparams": {},
+    }
     root.mkdir(parents=True)
     (root / "study.json").write_text(json.dumps(spec, indent=2))
     (root / "timing.json").write_text(json.dumps({"sessions": [{"wall_s": 1409.9, "cores": 2}]}))
@@ -77,14 +104,29 @@ def test_report_has_every_section_with_units_and_numbers_for_people(tmp_path):
     report = tmp_path / "study" / "report"
     for fig in ("fig2_learning_curves.png", "fig3_slip_fall.png", "fig4_energy_smoothness.png", "fig5_terrain.png"):
         assert (report / fig).stat().st_size > 10_000 and f"]({fig})" in text
-    for heading in ("Set-up", "Learning curves", "Final performance", "Probability of improvement", "foot slip and falls",
-                    "Energy and smoothness", "Terrain and sensing", "claims beside ours"):  # fmt: skip
+    for heading in (
+        "Set-up",
+        "Learning curves",
+        "Final performance",
+        "Probability of improvement",
+        "foot slip and falls",
+        "Energy and smoothness",
+        "Terrain and sensing",
+        "claims beside ours",
+    ):
         assert f"## {heading}" in text or heading in text
     assert text.count("30,000 env steps per run, 3 seeds") == 1  # the preset is said once
     assert "e+0" not in text and "e-0" not in text
     assert "| ARS | 36.0 [35.0, 37.0] |" in text  # return IQM [CI] of 35, 36, 37
     assert "120,000 [119,000, 121,000]" in text  # smoothness, not 1.201e+05
-    for unit in ("(m/s)", "(fraction of episodes)", "(J per episode)", "(Σ eq. 5 reward per episode)", "rad²/s⁴", "dimensionless"):
+    for unit in (
+        "(m/s)",
+        "(fraction of episodes)",
+        "(J per episode)",
+        "(Σ eq. 5 reward per episode)",
+        "rad²/s⁴",
+        "dimensionless",
+    ):
         assert unit in text
     for claim in CLAIMS:
         assert claim.text in text
@@ -118,9 +160,19 @@ def test_a_metric_without_data_is_named_in_words(tmp_path):
 
 @pytest.mark.parametrize(
     "value,text",
-    [(119_100.0, "119,000"), (0.0664, "0.0664"), (35.64, "35.6"), (9.996, "10.0"), (-269.4, "-269"), (0.0, "0"),
-     (1.5e-9, "1.50e-09"), (float("inf"), "∞"), (float("-inf"), "−∞"), (float("nan"), "no data")],
-)  # fmt: skip
+    [
+        (119_100.0, "119,000"),
+        (0.0664, "0.0664"),
+        (35.64, "35.6"),
+        (9.996, "10.0"),
+        (-269.4, "-269"),
+        (0.0, "0"),
+        (1.5e-9, "1.50e-09"),
+        (float("inf"), "∞"),
+        (float("-inf"), "−∞"),
+        (float("nan"), "no data"),
+    ],
+)
 def test_numbers_are_formatted_for_people(value, text):
     assert fmt(value) == text
 
@@ -179,25 +231,55 @@ SEED0 = "runs/ars/flat-contact/seed0"
         (_rewrite("timing.json", '{"sessions": [{"wall_s": 1'), "corrupt file"),
         (_rewrite("timing.json", "[1, 2]"), "expected an object"),
         (_rewrite("timing.json", '{"sessions": [{"cores": 2}]}'), "numeric 'wall_s'"),
-        (_rewrite(f"{SEED0}/learning_curve.csv", "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n"),
-         "no learning-curve point"),
+        (
+            _rewrite(
+                f"{SEED0}/learning_curve.csv",
+                "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n",
+            ),
+            "no learning-curve point",
+        ),
         (_rewrite(f"{SEED0}/learning_curve.csv", ""), "no learning-curve point"),
         (lambda study: (study / SEED0 / "learning_curve.csv").unlink(), "no learning-curve point"),
         (_rewrite(f"{SEED0}/learning_curve.csv", "a,b\n1,2\n"), "is not a learning curve"),
-        (_rewrite(f"{SEED0}/learning_curve.csv", "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n"
-                  "1,2,x,4,5,6,7\n"), "corrupt file"),
+        (
+            _rewrite(
+                f"{SEED0}/learning_curve.csv",
+                "env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return\n1,2,x,4,5,6,7\n",
+            ),
+            "corrupt file",
+        ),
         (_rewrite("study.json", ""), "empty file"),
         (_rewrite("study.json", '{"algo": "ars", "scenario": "flat-contact"}'), "is not a study spec"),
-        (_rewrite("study.json", json.dumps({"preset": "q", "algos": ["dqn"], "terrains": ["flat"], "sensing": ["contact"],
-                  "seeds": 2, "steps": 1, "horizon": 1, "eval_points": 1, "curve_episodes": 1, "final_episodes": 1})),
-         "unknown algos"),
+        (
+            _rewrite(
+                "study.json",
+                json.dumps(
+                    {
+                        "preset": "q",
+                        "algos": ["dqn"],
+                        "terrains": ["flat"],
+                        "sensing": ["contact"],
+                        "seeds": 2,
+                        "steps": 1,
+                        "horizon": 1,
+                        "eval_points": 1,
+                        "curve_episodes": 1,
+                        "final_episodes": 1,
+                    }
+                ),
+            ),
+            "unknown algos",
+        ),
         (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"hello": 1}'), "has no 'summary'"),
         (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"summary": '), "corrupt file"),
         (_rewrite(f"{SEED0}/eval/flat-contact-randomized.json", '{"summary": {"slip": "fast"}}'), "not a number"),
-        (lambda study: (study / "open-loop/flat-contact/eval/flat-contact-nominal.json").write_bytes(b"\xff\xfe"), "not UTF-8"),
+        (
+            lambda study: (study / "open-loop/flat-contact/eval/flat-contact-nominal.json").write_bytes(b"\xff\xfe"),
+            "not UTF-8",
+        ),
         (lambda study: [(p / "status.json").unlink() for p in study.glob("runs/*/*/*")], "no finished runs"),
     ],
-)  # fmt: skip
+)
 def test_bad_study_files_are_one_line_errors_naming_the_file(tmp_path, capsys, change, needle):
     study = make_study(tmp_path / "study", seeds=2)
     change(study)

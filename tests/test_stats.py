@@ -82,7 +82,9 @@ def test_probability_of_improvement_is_mann_whitney_u_over_nm(seed):
     x_tasks = [rng.integers(0, 6, rng.integers(1, 8)).astype(float) for _ in range(3)]  # ties
     y_tasks = [rng.integers(0, 6, rng.integers(1, 8)).astype(float) for _ in range(3)]
     x_tasks[0][0], y_tasks[1][0] = INF, INF
-    expected = np.mean([mannwhitneyu(x, y, alternative="greater").statistic / (x.size * y.size) for x, y in zip(x_tasks, y_tasks)])
+    expected = np.mean(
+        [mannwhitneyu(x, y, alternative="greater").statistic / (x.size * y.size) for x, y in zip(x_tasks, y_tasks)]
+    )
     assert probability_of_improvement(x_tasks, y_tasks) == pytest.approx(expected)
 
 
@@ -90,9 +92,7 @@ def test_probability_of_improvement_ci_matches_the_exact_independent_bootstrap()
     x_tasks, y_tasks = [[1.0, 3.0, 4.0], [2.0, 2.0]], [[0.0, 2.0, 3.5], [1.0, 5.0]]
     low, high = probability_of_improvement_ci(x_tasks, y_tasks)
     draws = [list(itertools.product(t, repeat=len(t))) for t in (*x_tasks, *y_tasks)]
-    exact = np.array(
-        [probability_of_improvement([xa, xb], [ya, yb]) for xa, xb, ya, yb in itertools.product(*draws)]
-    )
+    exact = np.array([probability_of_improvement([xa, xb], [ya, yb]) for xa, xb, ya, yb in itertools.product(*draws)])
     assert _is_quantile(low, exact, 0.025) and _is_quantile(high, exact, 0.975)
 
 
@@ -115,7 +115,9 @@ def test_a_resampled_reference_carries_its_uncertainty_into_the_interval():
     fixed = iqm_ci(tasks, [[iqm(reference)]])
     carried = iqm_ci(tasks, [reference])
     assert carried[1] - carried[0] > 2 * (fixed[1] - fixed[0])
-    exact = _exact_distribution([tasks[0], reference], lambda r: trim_mean(np.array(r[:3]) / trim_mean(r[3:], 0.25), 0.25))
+    exact = _exact_distribution(
+        [tasks[0], reference], lambda r: trim_mean(np.array(r[:3]) / trim_mean(r[3:], 0.25), 0.25)
+    )
     assert _is_quantile(carried[0], exact, 0.025) and _is_quantile(carried[1], exact, 0.975)
 
 

@@ -70,10 +70,18 @@ class Claim:
 
 
 CLAIMS = (
-    Claim("ARS reaches the highest final return on flat terrain with contact sensing", "ARS 17.4, SAC 10.2, PPO 7.2", "ars", METRIC["return_mean"], "flat-contact"),
+    Claim(
+        "ARS reaches the highest final return on flat terrain with contact sensing",
+        "ARS 17.4, SAC 10.2, PPO 7.2",
+        "ars",
+        METRIC["return_mean"],
+        "flat-contact",
+    ),
     Claim("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", METRIC["slip"], "all"),
     Claim("SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", METRIC["fall_rate"], "all"),
-    Claim("ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", METRIC["energy"], "all"),
+    Claim(
+        "ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", METRIC["energy"], "all"
+    ),
     Claim("SAC moves its joints most smoothly", "SAC 0.8, ARS 1.2, PPO 2.2", "sac", METRIC["smoothness"], "all"),
     Claim("SAC performs best on rough terrain", "SAC highest (Fig. 5)", "sac", METRIC["return_mean"], "rough"),
     Claim("ARS converges fastest", "ARS fastest in all panels of Fig. 2", "ars", CURVE_RETURN, "all"),
@@ -106,26 +114,38 @@ def _fmt_probability(p: float, low: float, high: float) -> str:
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|---" * len(header) + "|", *("| " + " | ".join(r) + " |" for r in rows), ""]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|---" * len(header) + "|",
+        *("| " + " | ".join(r) + " |" for r in rows),
+        "",
+    ]
 
 
 def _provenance(data: StudyData) -> str:
     spec = data.spec
     overrides = "; ".join(f"{a}: {o}" for a, o in spec.hyperparams.items() if o) or "none"
     return (
-        f"preset `{spec.preset}`: {spec.steps:,} env steps per run, {spec.seeds} seeds, scenarios {', '.join(data.scenarios)}, "
-        f"{spec.horizon}-step episodes, {spec.final_episodes} evaluation episodes per condition; hyperparameters of Table 1 "
+        f"preset `{spec.preset}`: {spec.steps:,} env steps per run, {spec.seeds} seeds, scenarios "
+        f"{', '.join(data.scenarios)}, "
+        f"{spec.horizon}-step episodes, {spec.final_episodes} evaluation episodes per condition; hyperparameters of "
+        "Table 1 "
         f"(with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
     )
 
 
 def _caption(data: StudyData) -> str:
     """The figures' own caption (a PNG may travel without the report)."""
-    return f"spotbench preset {data.spec.preset}: {data.spec.seeds} seeds x {data.spec.steps:,} env steps; IQM over seeds, 95 % stratified-bootstrap CI"
+    spec = data.spec
+    return f"spotbench preset {spec.preset}: {spec.seeds} seeds x {spec.steps:,} env steps; IQM over seeds, 95 % CI"
 
 
 def _no_data_note(gaps: list[str]) -> list[str]:
-    return [f"No data (no finished run evaluated there, or summaries without the metric): {'; '.join(gaps)}.", ""] if gaps else []
+    return (
+        [f"No data (no finished run evaluated there, or summaries without the metric): {'; '.join(gaps)}.", ""]
+        if gaps
+        else []
+    )
 
 
 # --- claims -------------------------------------------------------------------------------------
@@ -154,10 +174,18 @@ def verdict(intervals: Sequence[tuple[float, float]], runs: int) -> str:
 def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], list[list[float]]], str]:
     """Per algorithm, its runs' scores per scenario in the claim's scope; and a note on the scope."""
     rough = [s for s in data.scenarios if s.startswith("rough")]
-    scenarios = {"flat-contact": [s for s in data.scenarios if s == "flat-contact"], "all": data.scenarios, "rough": rough}[claim.scope]
+    scenarios = {
+        "flat-contact": [s for s in data.scenarios if s == "flat-contact"],
+        "all": data.scenarios,
+        "rough": rough,
+    }[claim.scope]
     condition, note = own_condition, ""
     if claim.scope == "rough" and not rough:
-        scenarios, condition, note = [s for s in data.scenarios if s.startswith("flat")], cross_condition, " (ours: flat-trained policies evaluated on rough terrain)"
+        scenarios, condition, note = (
+            [s for s in data.scenarios if s.startswith("flat")],
+            cross_condition,
+            " (ours: flat-trained policies evaluated on rough terrain)",
+        )
     if claim.metric is CURVE_RETURN:
         return (lambda algo: [data.curve_scores(algo, sc) for sc in scenarios]), note
     return (lambda algo: tasks(data, algo, claim.metric.key, scenarios, condition)), note
@@ -173,7 +201,9 @@ def claim_row(data: StudyData, claim: Claim) -> list[str]:
         return [claim.text + note, claim.paper, "not in this study", "not tested"]
     sign = -1.0 if claim.metric.lower_better else 1.0
     signed = {a: [[sign * v for v in t] for t in r] for a, r in runs.items()}
-    ours = [f"IQM {claim.metric.heading}: " + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())]
+    ours = [
+        f"IQM {claim.metric.heading}: " + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())
+    ]
     intervals = []
     for other in others:
         p = probability_of_improvement(signed[claim.best], signed[other])
@@ -196,18 +226,23 @@ def _setup(data: StudyData, out: Path) -> list[str]:
             f"({platform.machine()}, {platform.system()}, Python {platform.python_version()})."
         )
     lines.append(
-        "- Every number below is the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval "
-        "in brackets (50,000 resamples); each seed's value is its mean over the evaluation episodes (deterministic policy, "
-        "fixed evaluation seeds shared by all algorithms). The open-loop gait (zero action) is evaluated on the same seeds."
+        "- Every number below is the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence "
+        "interval "
+        "in brackets (50,000 resamples); each seed's value is its mean over the evaluation episodes (deterministic "
+        "policy, "
+        "fixed evaluation seeds shared by all algorithms). The open-loop gait (zero action) is evaluated on the same "
+        "seeds."
     )
     lines.append(
-        "- ∞ is a value, not an error: the cost of transport of a robot that made no forward progress is infinite. It is "
-        "ranked with the other runs (the IQM trims it like any extreme run), never dropped. \"no data\" means no run was "
+        "- ∞ is a value, not an error: the cost of transport of a robot that made no forward progress is infinite. "
+        "It is "
+        'ranked with the other runs (the IQM trims it like any extreme run), never dropped. "no data" means no run was '
         "evaluated there, or its evaluation lacks the metric."
     )
     if data.spec.seeds < SEEDS_ADVISED:
         lines.append(
-            f"- With {data.spec.seeds} seeds per cell the bootstrap intervals understate the uncertainty (rliable's authors "
+            f"- With {data.spec.seeds} seeds per cell the bootstrap intervals understate the uncertainty (rliable's "
+            "authors "
             f"ask for at least {SEEDS_ADVISED} runs): read them as the spread of what was observed."
         )
     if data.missing:
@@ -217,12 +252,23 @@ def _setup(data: StudyData, out: Path) -> list[str]:
 
 def _learning_curves(data: StudyData, out: Path) -> list[str]:
     figures.learning_curves(data, out / "fig2_learning_curves.png", _caption(data))
-    return ["## Learning curves (paper Figure 2)", "", "Evaluation return (Σ eq. 5 reward per episode) over environment steps.", "",
-            "![learning curves](fig2_learning_curves.png)", ""]
+    return [
+        "## Learning curves (paper Figure 2)",
+        "",
+        "Evaluation return (Σ eq. 5 reward per episode) over environment steps.",
+        "",
+        "![learning curves](fig2_learning_curves.png)",
+        "",
+    ]
 
 
 def _final_performance(data: StudyData, out: Path) -> list[str]:
-    lines = ["## Final performance in the training scenario (randomized physics)", "", "Units in each column's heading.", ""]
+    lines = [
+        "## Final performance in the training scenario (randomized physics)",
+        "",
+        "Units in each column's heading.",
+        "",
+    ]
     gaps = []
     for sc in data.scenarios:
         cond = own_condition(sc)
@@ -239,35 +285,58 @@ def _final_performance(data: StudyData, out: Path) -> list[str]:
 
 
 def _improvement(data: StudyData, out: Path) -> list[str]:
-    lines = ["## Probability of improvement (return, all scenarios, stratified)", "",
-             "The probability (0 to 1) that a run of the row's algorithm has a higher final return than a run of the column's "
-             "in the same scenario, averaged over scenarios, with its 95 % CI.", ""]
+    lines = [
+        "## Probability of improvement (return, all scenarios, stratified)",
+        "",
+        "The probability (0 to 1) that a run of the row's algorithm has a higher final return than a run of the "
+        "column's "
+        "in the same scenario, averaged over scenarios, with its 95 % CI.",
+        "",
+    ]
     rows = []
     for a in data.spec.algos:
         cells = []
         for b in data.spec.algos:
             x, y = tasks(data, a, "return_mean", data.scenarios), tasks(data, b, "return_mean", data.scenarios)
-            cells.append("—" if a == b else _fmt_probability(probability_of_improvement(x, y), *probability_of_improvement_ci(x, y)))
+            cells.append(
+                "—"
+                if a == b
+                else _fmt_probability(probability_of_improvement(x, y), *probability_of_improvement_ci(x, y))
+            )
         rows.append([a.upper(), *cells])
     return lines + _table(["P(row > column)", *(a.upper() for a in data.spec.algos)], rows)
 
 
 def _stability(data: StudyData, out: Path) -> list[str]:
     figures.slip_and_falls(data, out / "fig3_slip_fall.png", _caption(data))
-    return ["## Stability: foot slip and falls (paper Figure 3)", "", "Foot slip in m/s (horizontal speed of the feet in ground contact); "
-            "fall rate as the fraction of evaluation episodes that ended in a fall.", "", "![slip and falls](fig3_slip_fall.png)", ""]
+    return [
+        "## Stability: foot slip and falls (paper Figure 3)",
+        "",
+        "Foot slip in m/s (horizontal speed of the feet in ground contact); "
+        "fall rate as the fraction of evaluation episodes that ended in a fall.",
+        "",
+        "![slip and falls](fig3_slip_fall.png)",
+        "",
+    ]
 
 
 def _energy(data: StudyData, out: Path) -> list[str]:
     figures.energy_and_smoothness(data, out / "fig4_energy_smoothness.png", _caption(data))
     lines = [
-        "## Energy and smoothness (paper Figure 4)", "",
-        "Ratios (dimensionless) to a reference in the same scenario: the open-loop gait = 1 (top) and ARS = 1 as the paper did "
-        "(bottom). The open-loop gait is one deterministic policy evaluated on the runs' own episodes, so its value is a fixed "
-        "divisor and its intervals carry no reference uncertainty; with ARS = 1, each bootstrap resample also resamples ARS's "
-        "runs, so the intervals carry ARS's seed-to-seed spread. The paper's energy, Σu², is 0 for the open-loop gait, so only "
-        "the ARS normalization exists for it; mechanical energy is what the battery pays.", "",
-        "![energy and smoothness](fig4_energy_smoothness.png)", "",
+        "## Energy and smoothness (paper Figure 4)",
+        "",
+        "Ratios (dimensionless) to a reference in the same scenario: the open-loop gait = 1 (top) and ARS = 1 as the "
+        "paper did "
+        "(bottom). The open-loop gait is one deterministic policy evaluated on the runs' own episodes, so its value "
+        "is a fixed "
+        "divisor and its intervals carry no reference uncertainty; with ARS = 1, each bootstrap resample also "
+        "resamples ARS's "
+        "runs, so the intervals carry ARS's seed-to-seed spread. The paper's energy, Σu², is 0 for the open-loop "
+        "gait, so only "
+        "the ARS normalization exists for it; mechanical energy is what the battery pays.",
+        "",
+        "![energy and smoothness](fig4_energy_smoothness.png)",
+        "",
     ]
     rows = []
     for metric, title in figures.ENERGY_METRICS:
@@ -275,29 +344,56 @@ def _energy(data: StudyData, out: Path) -> list[str]:
             if reference == "ars" and "ars" not in data.spec.algos:
                 continue
             values = normalized(data, metric, reference)
-            rows.append([title, f"{reference} = 1", *(fmt_estimate(values[a]) if values[a].has_data else "not defined" for a in data.spec.algos)])
+            rows.append(
+                [
+                    title,
+                    f"{reference} = 1",
+                    *(fmt_estimate(values[a]) if values[a].has_data else "not defined" for a in data.spec.algos),
+                ]
+            )
     return lines + _table(["metric", "normalization", *(a.upper() for a in data.spec.algos)], rows)
 
 
 def _terrain(data: StudyData, out: Path) -> list[str]:
     figures.terrain_performance(data, out / "fig5_terrain.png", _caption(data))
-    return ["## Terrain and sensing (paper Figure 5)", "", "Evaluation return (Σ eq. 5 reward per episode) of each policy in its "
-            "training scenario (randomized and nominal physics) and on the other terrain.", "", "![terrain performance](fig5_terrain.png)", ""]
+    return [
+        "## Terrain and sensing (paper Figure 5)",
+        "",
+        "Evaluation return (Σ eq. 5 reward per episode) of each policy in its "
+        "training scenario (randomized and nominal physics) and on the other terrain.",
+        "",
+        "![terrain performance](fig5_terrain.png)",
+        "",
+    ]
 
 
 def _claims(data: StudyData, out: Path) -> list[str]:
     lines = [
-        "## The paper's claims beside ours", "",
-        "Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with a CI above "
+        "## The paper's claims beside ours",
+        "",
+        "Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with "
+        "a CI above "
         "0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; with fewer than "
-        f"{MIN_SEEDS_FOR_VERDICT} runs per cell no verdict is given, only the direction of our data. Returns are on different "
-        "scales (the paper gives no reward weights), so orderings are compared, not raw values. Units are those of the tables "
-        "above; convergence is scored by each run's mean evaluation return over its learning curve.", "",
+        f"{MIN_SEEDS_FOR_VERDICT} runs per cell no verdict is given, only the direction of our data. Returns are on "
+        "different "
+        "scales (the paper gives no reward weights), so orderings are compared, not raw values. Units are those of "
+        "the tables "
+        "above; convergence is scored by each run's mean evaluation return over its learning curve.",
+        "",
     ]
     return lines + _table(["claim (paper)", "paper's numbers", "ours", "verdict"], [claim_row(data, c) for c in CLAIMS])
 
 
-SECTIONS: tuple[Section, ...] = (_setup, _learning_curves, _final_performance, _improvement, _stability, _energy, _terrain, _claims)
+SECTIONS: tuple[Section, ...] = (
+    _setup,
+    _learning_curves,
+    _final_performance,
+    _improvement,
+    _stability,
+    _energy,
+    _terrain,
+    _claims,
+)
 
 
 def write_report(study_dir: Path) -> Path:

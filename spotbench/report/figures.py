@@ -68,7 +68,7 @@ def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
         ax.grid(alpha=0.3)
         if ax.has_data():
             ax.legend(fontsize=8)
-    for ax in list(axes.flat)[len(scenarios):]:
+    for ax in list(axes.flat)[len(scenarios) :]:
         ax.axis("off")
     return _save(fig, path, caption)
 
@@ -123,7 +123,15 @@ def energy_and_smoothness(data: StudyData, path: Path, caption: str) -> Path:
             ax.set_title(f"{title}\n(normalised: {reference} = 1)", fontsize=9)
             values = {a: e for a, e in normalized(data, metric, reference).items() if e.has_data}
             if not values:
-                ax.text(0.5, 0.5, f"not defined: no positive {reference} value", ha="center", va="center", transform=ax.transAxes, fontsize=9)
+                ax.text(
+                    0.5,
+                    0.5,
+                    f"not defined: no positive {reference} value",
+                    ha="center",
+                    va="center",
+                    transform=ax.transAxes,
+                    fontsize=9,
+                )
                 ax.set_axis_off()
                 continue
             centre, err = _heights(list(values.values()))
@@ -139,7 +147,11 @@ def terrain_performance(data: StudyData, path: Path, caption: str) -> Path:
     groups = []
     for sc in data.scenarios:
         other = other_terrain(parse_scenario(sc)[0])
-        groups += [(f"{sc}\nrandomized", sc, own_condition(sc)), (f"{sc}\nnominal", sc, own_condition(sc, False)), (f"{sc}\n-> {other}", sc, cross_condition(sc))]
+        groups += [
+            (f"{sc}\nrandomized", sc, own_condition(sc)),
+            (f"{sc}\nnominal", sc, own_condition(sc, False)),
+            (f"{sc}\n-> {other}", sc, cross_condition(sc)),
+        ]
     fig, ax = plt.subplots(figsize=(max(7, 1.6 * len(groups)), 4))
     _grouped_bars(ax, data, groups, "return_mean")
     ax.set_ylabel("evaluation return (IQM over seeds)")

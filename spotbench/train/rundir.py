@@ -97,7 +97,7 @@ class RunDir:
                 old.rename(self.checkpoint)
             else:
                 return None
-        return read_json(self.checkpoint / "state.json")
+        return read_json(self.checkpoint / "state.json", keys=("env_steps", "wall_s"), what="a checkpoint's state.json")
 
 
 def _fmt(value: float) -> str:
