@@ -62,14 +62,18 @@ def _bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="spotbench", description="RL locomotion benchmark for the SpotMicro quadruped (PyBullet).")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit")
+    parser.add_argument(
+        "--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit"
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     walk = sub.add_parser("walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms")
     walk.add_argument("--terrain", choices=TERRAINS, default="flat", help="ground to walk on")
     walk.add_argument("--seconds", type=positive_float, default=10.0, help="episode length (s)")
     walk.add_argument("--episodes", type=positive_int, default=3, help="episodes to run, seeds SEED, SEED+1, ...")
-    walk.add_argument("--seed", type=seed, default=0, help="seed of the first episode (terrain, physics draw, sensor noise)")
+    walk.add_argument(
+        "--seed", type=seed, default=0, help="seed of the first episode (terrain, physics draw, sensor noise)"
+    )
     walk.add_argument("--nominal", action="store_true", help="turn domain randomization off")
     walk.add_argument("--gif", type=Path, help="write an animation of the first episode to this .gif file")
     walk.add_argument("--json", action="store_true", help="print a JSON object instead of a table")

@@ -5,6 +5,7 @@ numbers and units, the claims' verdicts, non-finite metrics, bad files, and what
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import warnings
@@ -116,6 +117,9 @@ def test_report_has_every_section_with_units_and_numbers_for_people(tmp_path):
     ):
         assert f"## {heading}" in text or heading in text
     assert text.count("30,000 env steps per run, 3 seeds") == 1  # the preset is said once
+    for table in re.findall(r"(?:^\|.*\n)+", text, flags=re.M):  # cells never split: |roll| is escaped
+        counts = {len(re.findall(r"(?<!\\)\|", row)) for row in table.splitlines()}
+        assert len(counts) == 1, table
     assert "e+0" not in text and "e-0" not in text
     assert "| ARS | 36.0 [35.0, 37.0] |" in text  # return IQM [CI] of 35, 36, 37
     assert "120,000 [119,000, 121,000]" in text  # smoothness, not 1.201e+05

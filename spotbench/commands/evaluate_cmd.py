@@ -14,7 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run_dir", type=Path, help="a finished training run (spotbench train --out)")
     p.add_argument("--episodes", type=positive_int, default=10, help="evaluation episodes, on fixed evaluation seeds")
     p.add_argument("--terrain", choices=TERRAINS, help="terrain to evaluate on (default: the run's own)")
-    p.add_argument("--sensing", choices=SENSING, help="sensing to evaluate with (default: the run's own, the only one its policy reads)")
+    p.add_argument(
+        "--sensing", choices=SENSING, help="sensing to evaluate with (default: the run's own, all its policy reads)"
+    )
     p.add_argument("--nominal", action="store_true", help="nominal physics instead of domain randomization")
     p.set_defaults(func=run)
 

@@ -35,11 +35,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed, default=0, help="training seed")
     p.add_argument("--steps", type=positive_int, default=4_000_000, help="environment-step budget (every step counts)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
-    p.add_argument("--workers", type=positive_int, help="parallel environment workers (ARS rollouts, PPO) (default: all cores)")
+    p.add_argument(
+        "--workers", type=positive_int, help="parallel environment workers (ARS rollouts, PPO) (default: all cores)"
+    )
     p.add_argument("--eval-every", type=positive_int, help="env steps between evaluations (default: budget / 20)")
     p.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes per learning-curve point")
-    p.add_argument("--horizon", type=positive_int, help="episode length in control steps (default: 500, the same for every algorithm)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE", help="override a Table 1 hyperparameter (recorded in config.json); repeatable")
+    p.add_argument(
+        "--horizon", type=positive_int, help="episode length in control steps (default: 500, for every algorithm)"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a Table 1 hyperparameter (recorded in config.json); repeatable",
+    )
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--force", action="store_true", help="delete an existing run directory and start over")

@@ -82,7 +82,8 @@ def evaluate_run(run_dir: Path, episodes: int = 10, terrain: str | None = None, 
     if sensing != own_sensing:
         raise UsageError(f"{run_dir} was trained with sensing {own_sensing!r}; its policy cannot read {sensing!r} observations")
     _check(terrain, sensing, episodes)
-    return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, horizon, label=f"{config['algo']} seed {config['seed']}")
+    label = f"{config['algo']} seed {config['seed']}"
+    return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, horizon, label=label)
 
 
 def evaluate_open_loop(out_dir: Path, terrain: str, sensing: str, randomize: bool = True, episodes: int = 10, horizon: int | None = None) -> Path:

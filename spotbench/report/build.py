@@ -13,6 +13,7 @@ import platform
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from spotbench.fileio import atomic_write_text
 from spotbench.report import figures
@@ -66,7 +67,7 @@ class Claim:
     paper: str
     best: str
     metric: Metric
-    scope: str
+    scope: Literal["flat-contact", "all", "rough"]
 
 
 CLAIMS = (
@@ -114,12 +115,12 @@ def _fmt_probability(p: float, low: float, high: float) -> str:
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    return [
-        "| " + " | ".join(header) + " |",
-        "|---" * len(header) + "|",
-        *("| " + " | ".join(r) + " |" for r in rows),
-        "",
-    ]
+    """A Markdown table; a | inside a cell (|roll|) is escaped so that it does not split the cell."""
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    return [line(header), "|---" * len(header) + "|", *(line(r) for r in rows), ""]
 
 
 def _provenance(data: StudyData) -> str:

@@ -51,7 +51,7 @@ def load_policy(run_dir: Path) -> Policy:
     if (run_dir / NORMALIZER_FILE).is_file():
         try:
             normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
-        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError, IndexError, KeyError) as exc:
+        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError, KeyError) as exc:
             raise UsageError(f"cannot load the observation filter {run_dir / NORMALIZER_FILE}: {exc!r}") from None
     return policy_from_model(model, normalizer)
 

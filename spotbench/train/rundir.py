@@ -62,7 +62,9 @@ class RunDir:
             with open(self.curve, newline="", encoding="utf-8") as f:
                 reader = csv.DictReader(f)
                 if reader.fieldnames is not None and not set(CURVE_FIELDS) <= set(reader.fieldnames):
-                    raise UsageError(f"{self.curve} is not a learning curve: its columns are not {', '.join(CURVE_FIELDS)}")
+                    raise UsageError(
+                        f"{self.curve} is not a learning curve: its columns are not {', '.join(CURVE_FIELDS)}"
+                    )
                 return [{k: float(row[k]) for k in CURVE_FIELDS} for row in reader]
         except (ValueError, TypeError, UnicodeDecodeError, csv.Error) as exc:
             raise UsageError(f"corrupt file {self.curve}: {exc}") from None
