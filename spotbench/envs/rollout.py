@@ -9,12 +9,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from spotbench.envs.config import REWARD_TERMS
+from spotbench.robot import spec
 from spotbench.envs.spot_env import SpotMicroEnv
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """Observation -> action; deterministic for evaluation."""
 
-GRAVITY = 9.81
+GRAVITY = spec.GRAVITY
 
 
 def open_loop_policy(action_dim: int = 14) -> Policy:

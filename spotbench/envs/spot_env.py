@@ -43,7 +43,7 @@ def observation_dim(contact_sensing: bool, joint_observations: bool, last_action
 
 GYRO_FULL_SCALE = np.radians(2000.0)
 """MPU-6050 full scale: +-2000 deg/s and +-16 g; readings saturate there."""
-ACCEL_FULL_SCALE = 16 * 9.81
+ACCEL_FULL_SCALE = 16 * spec.GRAVITY
 JOINT_SPEED_FULL_SCALE = 100.0
 
 

@@ -15,6 +15,9 @@ from math import pi
 
 import numpy as np
 
+GRAVITY = 9.81
+"""Standard gravity (m/s^2), for the simulator, the IMU model and cost of transport alike."""
+
 LEG_NAMES: tuple[str, ...] = ("FL", "FR", "BL", "BR")
 """Leg order everywhere in spotbench (observations, actions, joints): front-left first."""
 

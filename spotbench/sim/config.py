@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-TERRAIN_KINDS = ("flat", "rough")
+from spotbench.scenarios import TERRAINS as TERRAIN_KINDS
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,9 @@ import math
 
 import numpy as np
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
+from spotbench.robot import spec
+
+GRAVITY = np.array([0.0, 0.0, -spec.GRAVITY])
 
 
 @dataclass(frozen=True)

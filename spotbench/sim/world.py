@@ -75,7 +75,7 @@ class World:
         self.client = self.bullet._client
         self.physics = physics
         c = self.client
-        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setGravity(0, 0, -spec.GRAVITY, physicsClientId=c)
         pb.setTimeStep(physics.dt, physicsClientId=c)
         pb.setPhysicsEngineParameter(
             numSolverIterations=physics.solver_iterations, deterministicOverlappingPairs=1, physicsClientId=c

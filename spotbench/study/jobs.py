@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-from spotbench.envs.config import parse_scenario
+from spotbench.scenarios import evaluation_conditions
 
 
 @dataclass(frozen=True)
@@ -44,9 +44,7 @@ class Job:
 
 def conditions_for(scenario: str) -> tuple[EvalCondition, ...]:
     """Own scenario randomized and nominal, and the other terrain randomized (Figure 5)."""
-    terrain, sensing = parse_scenario(scenario)
-    other = "rough" if terrain == "flat" else "flat"
-    return (EvalCondition(terrain, sensing, True), EvalCondition(terrain, sensing, False), EvalCondition(other, sensing, True))
+    return tuple(EvalCondition(*condition) for condition in evaluation_conditions(scenario))
 
 
 @contextmanager

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -51,18 +52,19 @@ def load_model(run_dir: Path) -> tuple[BaseAlgorithm, VecNormalize | None, dict]
     try:
         config = json.loads(config_path.read_text())
         model = algorithm_class(config["algo"]).load(model_path, device="cpu")
-    except (ValueError, KeyError, OSError, EOFError) as exc:
+    except (ValueError, KeyError, TypeError, OSError, EOFError) as exc:
         raise UsageError(f"cannot load the model in {run_dir}: {exc}") from exc
     normalizer = None
     if (run_dir / NORMALIZER_FILE).is_file():
-        normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
+        try:
+            normalizer = load_normalizer(run_dir / NORMALIZER_FILE)
+        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError, KeyError) as exc:
+            raise UsageError(f"cannot load the observation filter {run_dir / NORMALIZER_FILE}: {exc!r}") from None
     return model, normalizer, config
 
 
 def load_normalizer(path: Path) -> VecNormalize:
     """A saved observation filter, frozen (no more updates), without an environment."""
-    import pickle
-
     with open(path, "rb") as f:
         normalizer = pickle.load(f)
     normalizer.training = False

@@ -25,10 +25,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 import spotbench
-from spotbench.envs.config import EnvConfig, parse_scenario, scenario
+from spotbench.envs.config import EnvConfig, scenario
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.scenarios import parse_scenario
 from spotbench.seeds import LEARNING_CURVE
 from spotbench.seeds import block as seeds_block
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
