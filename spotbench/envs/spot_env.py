@@ -18,7 +18,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet as pb
+from spotbench.sim.bullet import pb
 
 from spotbench.envs.config import REWARD_TERMS, EnvConfig, RewardWeights, TerminationConfig, scenario
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait

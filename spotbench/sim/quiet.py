@@ -1,6 +1,7 @@
 """PyBullet's C library prints "argv[0]=" to the process's stdout on every connect, which would
-corrupt machine-readable output (`--json`): connects run with file descriptor 1 pointed at
-/dev/null. (Its import banner goes to stderr and does no harm there.)"""
+corrupt machine-readable output (`--json`), and a build-time banner to stderr when imported, which
+every command would show: connects run with file descriptor 1 pointed at /dev/null, and the one
+import of PyBullet (spotbench.sim.bullet) with descriptor 2."""
 
 from __future__ import annotations
 
@@ -11,19 +12,20 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def silent_stdout() -> Iterator[None]:
-    sys.stdout.flush()
+def silent_stdout(fd: int = 1) -> Iterator[None]:
+    """Point file descriptor `fd` (stdout by default) at /dev/null while the block runs."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
     try:
-        saved = os.dup(1)
-    except OSError:  # no stdout at all
+        saved = os.dup(fd)
+    except OSError:  # no such stream at all
         yield
         return
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 1)
+        os.dup2(devnull, fd)
         yield
     finally:
-        os.dup2(saved, 1)
+        os.dup2(saved, fd)
         os.close(saved)
         os.close(devnull)
 

@@ -8,7 +8,7 @@ The rough ground's shape is created once and its heights replaced in place at ea
 from __future__ import annotations
 
 import numpy as np
-import pybullet as pb
+from spotbench.sim.bullet import pb
 
 from spotbench.sim.config import TerrainConfig
 

@@ -14,8 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils import bullet_client
+from spotbench.sim.bullet import bullet_client, pb
 
 from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH

@@ -34,7 +34,8 @@ from spotbench.seeds import LEARNING_CURVE
 from spotbench.seeds import block as seeds_block
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
 from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, algorithm_class, policy_from_model
-from spotbench.train.rundir import RunDir, read_json, write_json
+from spotbench.fileio import read_json, write_json
+from spotbench.train.rundir import RunDir
 
 DEFAULT_EVAL_POINTS = 20
 
@@ -74,7 +75,6 @@ def _training_env(params: Any, config: EnvConfig, workers: int) -> VecEnv:
 
 def versions() -> dict[str, str]:
     import gymnasium
-    import pybullet  # noqa: F401
     import sb3_contrib
     import stable_baselines3
     from importlib.metadata import version
@@ -351,9 +351,7 @@ def _prepare(spec: TrainSpec, run: RunDir, resume: bool, force: bool) -> None:
     another spec is refused even when it is finished."""
     state = run.state()
     if run.config.is_file() and not force and state != "new":
-        previous = read_json(run.config)
-        if not isinstance(previous, dict):
-            raise UsageError(f"{run.config} is not a run configuration: use --force to start over")
+        previous = read_json(run.config, keys=RESUME_KEYS, what="a run's config.json")
         record = json_round_trip(spec.record())
         for key in RESUME_KEYS:
             if previous.get(key) != record[key]:
@@ -423,7 +421,7 @@ def run_training(spec: TrainSpec, out_dir: Path, *, resume: bool = False, force:
 def _learn(spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None, progress: bool) -> tuple[BaseAlgorithm, LearningCurve]:
     """Build or reload the model and learn up to the budget, evaluating on the way."""
     if run.baseline.is_file():
-        baseline = read_json(run.baseline)
+        baseline = read_json(run.baseline, keys=("return_mean",), what="a run's open-loop baseline")
     else:
         baseline = summarize(evaluate_policy(eval_env, open_loop_policy(), spec.eval_seeds))
         write_json(run.baseline, baseline)

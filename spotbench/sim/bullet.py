@@ -1,0 +1,9 @@
+"""The one import of PyBullet in spotbench, without its build banner on stderr."""
+
+from spotbench.sim.quiet import silent_stdout
+
+with silent_stdout(fd=2):
+    import pybullet as pb
+    from pybullet_utils import bullet_client
+
+__all__ = ["bullet_client", "pb"]
