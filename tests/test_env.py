@@ -183,3 +183,29 @@ def test_physics_step_is_converged():
         finally:
             env.close()
     assert abs(speeds[0] - speeds[1]) / speeds[1] < 0.05, speeds
+
+
+def test_gymnasium_conventions_and_another_librarys_entry_point():
+    """What RL Zoo and other libraries rely on: the registered horizon, render_fps from the
+    control period, the same info keys from reset as from step, one way to configure; and SB3
+    building its own vectorised env from the registered id (rl_zoo3 itself would add optuna,
+    huggingface_hub and a dozen more packages to the pins)."""
+    from stable_baselines3 import PPO
+
+    env = gym.make("spotbench/SpotMicro-v0")
+    try:
+        assert env.spec.max_episode_steps == scenario("flat").horizon == 500
+        assert env.metadata["render_fps"] == round(1 / env.unwrapped.config.control_dt) == 50
+        _, reset_info = env.reset(seed=0)
+        _, _, _, _, step_info = env.step(env.action_space.sample())
+        assert reset_info.keys() == step_info.keys()
+        assert reset_info["metrics"].keys() == step_info["metrics"].keys()
+        assert reset_info["reward_terms"].keys() == step_info["reward_terms"].keys()
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="not both"):
+        SpotMicroEnv(terrain="rough", config=scenario("flat"))
+    model = PPO("MlpPolicy", "spotbench/SpotMicro-v0", n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(128)
+    assert model.num_timesteps >= 128
+    model.get_env().close()
