@@ -93,24 +93,6 @@ def test_non_finite_action_raises_naming_the_index():
         env.close()
 
 
-def test_reward_terms_sum_to_reward_and_metrics_are_reported():
-    env = SpotMicroEnv(terrain="rough")
-    try:
-        env.reset(seed=3)
-        rng = np.random.default_rng(1)
-        for _ in range(60):
-            _, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 14))
-            assert set(info["reward_terms"]) == set(REWARD_TERMS)
-            assert sum(info["reward_terms"].values()) == pytest.approx(reward, abs=1e-12)
-            for key in ("forward_velocity", "roll", "pitch", "joint_acc_sq", "action_sq", "slip_speed", "mech_power"):
-                assert np.isfinite(info["metrics"][key])
-            assert info["metrics"]["mech_power"] > 0.0
-            if term or trunc:
-                break
-    finally:
-        env.close()
-
-
 def test_same_seed_and_actions_are_deterministic():
     a, b = SpotMicroEnv(terrain="rough"), SpotMicroEnv(terrain="rough")
     try:

@@ -146,3 +146,30 @@ def test_resume_refuses_a_run_of_another_spec_before_touching_it(tmp_path, capsy
 def test_invalid_threads_are_refused_before_anything_is_written(tmp_path):
     assert main(["train", "--algo", "ppo", "--threads", "0", "--out", str(tmp_path / "t")]) == 2
     assert not (tmp_path / "t").exists()
+
+
+def test_table1_arrives_in_the_objects_that_train():
+    """What SB3 and sb3-contrib are actually given: PPO's 2048-step rollout split over the
+    workers, SAC's initial entropy coefficient, tau, batch and initial std, ARS's directions."""
+    import torch
+
+    from spotbench.train.runner import TrainSpec, _build
+
+    for algo, workers in (("ppo", 2), ("sac", 1), ("ars", 1)):
+        spec = TrainSpec.create(algo, "flat-contact", 0, 200_000, workers=workers, horizon=50)
+        model, env = _build(spec, spec.config, None)
+        try:
+            if algo == "ppo":
+                assert model.n_steps * model.n_envs == 2048 and model.n_envs == 2
+                assert (model.n_epochs, model.batch_size, model.gamma, model.gae_lambda) == (10, 256, 0.99, 0.95)
+                assert torch.exp(model.policy.log_std).detach().numpy() == pytest.approx(spec.params.initial_action_std)
+            elif algo == "sac":
+                assert float(torch.exp(model.log_ent_coef)) == pytest.approx(0.1)
+                assert (model.tau, model.batch_size, model.buffer_size, model.gamma) == (0.01, 256, 1_000_000, 0.99)
+                assert float(model.actor.log_std.bias.exp().mean()) == pytest.approx(spec.params.initial_action_std)
+                assert model.target_entropy == pytest.approx(spec.params.target_entropy_per_action * 14)
+            else:
+                assert (model.n_delta, model.n_top, model.delta_std_schedule(1.0)) == (64, 32, 0.02)
+            assert model.get_vec_normalize_env() is not None, "every algorithm sees normalized observations"
+        finally:
+            env.close()
