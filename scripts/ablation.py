@@ -4,7 +4,8 @@ held-out evaluation seeds, each paired with the open-loop gait:
     python scripts/ablation.py --algo ppo --steps 100000 --out runs/ablation
     python scripts/ablation.py --algo ppo --steps 100000 --only table1 low-std
 
-Writes <out>/<algo>-ablation.md (the table, with the command that produced it) and .json.
+Writes <out>/<algo>-ablation.md (the table, with the command that produced it) and .json; a
+later call adds its candidates to the results already there.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from spotbench.evaluate.paired import open_loop_returns, paired_comparison
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.gait.bezier import GaitConfig
 from spotbench.seeds import HELD_OUT, block
 from spotbench.train.policies import load_policy
 from spotbench.train.runner import env_config_for, train
@@ -26,6 +28,7 @@ from spotbench.train.runner import env_config_for, train
 SCENARIO = "flat-contact"
 TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}
 """The settings as they stood before this ablation (Table 1 plus an initial std of 0.2)."""
+FILTERED = GaitConfig(action_filter_hz=4.0)
 CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
     "ppo": {
         "table1": (TABLE1, {}),
@@ -33,12 +36,17 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "obs+reward-norm": ({"initial_action_std": 0.2, "normalize_rewards": True}, {}),
         "low-std": ({"initial_action_std": 0.018, "normalize_rewards": True}, {}),
         "low-std-no-reward-norm": ({"initial_action_std": 0.018}, {}),
+        "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
+        "filter-4hz-std-0.1": ({"initial_action_std": 0.1}, {"gait": FILTERED}),
+        "filter-4hz-std-0.1-reward-norm": ({"initial_action_std": 0.1, "normalize_rewards": True}, {"gait": FILTERED}),
     },
     "sac": {
         "table1": (TABLE1, {}),
         "obs-norm": ({"initial_action_std": 0.2}, {}),
         "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {}),
         "low-std-last-action": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"last_action_observation": True}),
+        "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
+        "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
     },
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment
@@ -59,7 +67,8 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown candidates {sorted(unknown)}: known are {list(CANDIDATES[args.algo])}")
     seeds = block(HELD_OUT, args.episodes)
-    results: dict[str, dict] = {}
+    results_path = args.out / f"{args.algo}-ablation.json"
+    results: dict[str, dict] = json.loads(results_path.read_text()) if results_path.is_file() else {}
     for name in names:
         hyper, env_over = CANDIDATES[args.algo][name]
         run_dir = args.out / f"{args.algo}-{name}"
@@ -70,7 +79,7 @@ def main() -> None:
             result = paired_comparison(env, load_policy(run_dir), seeds, open_loop_returns(env, seeds))
         finally:
             env.close()
-        results[name] = {"hyperparams": hyper, "env": env_over, "seconds": time.time() - started, **result.as_dict()}
+        results[name] = {"hyperparams": hyper, "env": {k: (f"{v}" if k == "gait" else v) for k, v in env_over.items()}, "seconds": time.time() - started, **result.as_dict()}
         print(json.dumps({name: results[name]}), flush=True)
     command = "python scripts/ablation.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     lines = [
@@ -83,13 +92,14 @@ def main() -> None:
     ]
     for name, r in results.items():
         settings = ", ".join(f"{k}={v}" for k, v in {**r["hyperparams"], **r["env"]}.items()) or "defaults"
+        settings = settings.replace(f"gait={FILTERED}", f"action filter {FILTERED.action_filter_hz:g} Hz")
         lines.append(
             f"| {name} | {settings} | {r['open_loop_return']:.1f} | {r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | "
             f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | {r['mean_abs_action']:.3f} | {r['action_at_bounds']:.1%} | {r['action_change']:.3f} |"
         )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.algo}-ablation.md").write_text("\n".join(lines) + "\n")
-    (args.out / f"{args.algo}-ablation.json").write_text(json.dumps(results, indent=2) + "\n")
+    results_path.write_text(json.dumps(results, indent=2) + "\n")
     print("\n".join(lines))
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from spotbench.deploy.bundle import CALIBRATION_FILE, SPEC_FILE, ExportError, read_export
 from spotbench.deploy.calibration import JOINT_NAMES, Calibration
 from spotbench.deploy.policy import MlpPolicy
+from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, BezierGait, GaitConfig
 from spotbench.robot import spec as robot
 from spotbench.robot.kinematics import legs_ik
@@ -73,6 +74,7 @@ class Controller:
             self.spec = spec
             self.control_dt = float(spec["control_dt"])
             self.gait = BezierGait(gait_config(spec["gait"]))
+            self.action_filter = ActionFilter(self.gait.config.action_filter_hz, self.control_dt, ACTION_DIM)
             layout = spec["observation"]
             self._segments = [(s["name"], len(s["values"]), s["source"]) for s in layout["segments"]]
             self._low = np.array(layout["low"], dtype=np.float32)
@@ -162,14 +164,15 @@ class Controller:
     # --- what must stay identical to the simulator ---------------------------------------------
     def _env_path(self, action: np.ndarray | None) -> np.ndarray:
         """THE one mirror of the simulator's action -> joint-target path: SpotMicroEnv.step in
-        spotbench/envs/spot_env.py (clip the action, gait.advance, legs_ik(gait.foot_targets(a)),
+        spotbench/envs/spot_env.py (clip the action, the action filter, gait.advance, legs_ik(gait.foot_targets(a)),
         the servo bank bounding targets to the joint limits), and SpotMicroEnv.reset for
         action None (the gait's first pose under the zero action). Change the two together; the
         deploy tests replay env episodes through here and fail on any difference."""
         if action is None:
             a = np.zeros(ACTION_DIM)
+            self.action_filter.reset()
         else:
-            a = np.clip(action, -1.0, 1.0)
+            a = self.action_filter(np.clip(action, -1.0, 1.0))
             self.gait.advance(self.control_dt, a)
         return np.clip(legs_ik(self.gait.foot_targets(a)), self._lower, self._upper)
 

@@ -21,6 +21,7 @@ import numpy as np
 from spotbench.sim.bullet import pb
 
 from spotbench.envs.config import REWARD_TERMS, EnvConfig, RewardWeights, TerminationConfig, scenario
+from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
@@ -146,6 +147,7 @@ class SpotMicroEnv(gym.Env):
         self.bullet = self.world.bullet
         self.robot = self.world.robot
         self.gait = BezierGait(cfg.gait)
+        self.action_filter = ActionFilter(cfg.gait.action_filter_hz, cfg.control_dt, ACTION_DIM)
         self.imu = Imu(cfg.noise)
         low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations, cfg.last_action_observation)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -172,6 +174,7 @@ class SpotMicroEnv(gym.Env):
             self._draw = randomization.draw(cfg.randomization, rng, world.nominal_masses, world.foot_links)
         world.apply_physics(self._draw)
         self.gait.reset()
+        self.action_filter.reset()
         zero = np.zeros(ACTION_DIM)
         angles = legs_ik(self.gait.foot_targets(zero))
         options = options or {}
@@ -196,7 +199,7 @@ class SpotMicroEnv(gym.Env):
         if not np.isfinite(a).all():
             bad = int(np.flatnonzero(~np.isfinite(a))[0])
             raise ValueError(f"action[{bad}] is {a[bad]}: actions must be finite")
-        a = np.clip(a, -1.0, 1.0)
+        a = self.action_filter(np.clip(a, -1.0, 1.0))
         cfg, world = self.config, self.world
         self.gait.advance(self.dt, a)
         world.command(legs_ik(self.gait.foot_targets(a)))

@@ -54,6 +54,9 @@ class GaitConfig:
     timing_range: float = 0.25
     clearance_range: float = 0.5
     residual_range: tuple[float, float, float] = (0.03, 0.02, 0.03)
+    action_filter_hz: float = 0.0
+    """Cut-off of the low-pass filter between policy and gait (spotbench.gait.action_filter);
+    0 passes actions through."""
     startup: float = 1.0
     """Seconds over which the stride grows from 0 to full after a reset. Starting at full stride
     from a standstill kicks the robot into a 20 degree turn in its first step; real robots ramp."""
@@ -61,6 +64,8 @@ class GaitConfig:
     def __post_init__(self) -> None:
         if not (self.period > 0 and self.stride >= 0 and self.clearance >= 0 and 0 < self.swing_fraction < 1):
             raise ValueError(f"gait needs period > 0, stride >= 0, clearance >= 0, 0 < swing_fraction < 1, got {self}")
+        if self.action_filter_hz < 0:
+            raise ValueError(f"action_filter_hz must be >= 0, got {self.action_filter_hz}")
         if not (0 <= self.timing_range < 1 and 0 <= self.clearance_range <= 1):
             raise ValueError("timing_range must be in [0, 1) and clearance_range in [0, 1]")
 
