@@ -191,3 +191,18 @@ def test_gymnasium_conventions_and_another_librarys_entry_point():
     model.learn(128)
     assert model.num_timesteps >= 128
     model.get_env().close()
+
+
+def test_the_env_applies_the_filtered_action():
+    """The energy term and the last-action observation see what reached the gait: the low-passed
+    action, which starts from the open-loop gait's zero at every reset."""
+    env = SpotMicroEnv(last_action_observation=True)
+    try:
+        for _ in range(2):
+            env.reset(seed=0)
+            obs, _, _, _, info = env.step(np.ones(14))
+            alpha = env.action_filter.alpha
+            np.testing.assert_allclose(obs[-14:], alpha)
+            assert info["metrics"]["action_sq"] == pytest.approx(14 * alpha**2)
+    finally:
+        env.close()

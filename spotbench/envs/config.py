@@ -7,7 +7,9 @@ Where the paper is silent:
 - physics 1 kHz, 20 substeps per control step (see PhysicsConfig);
 - horizon 500 control steps (10 s), the same for ARS, SAC and PPO (Table 1's ARS episode length
   of 5000 would leave ARS with fewer than seven updates in the 4 M-step budget);
-- reward weights: below.
+- reward weights: below;
+- a 4 Hz first-order low-pass filter on the 14 actions (GaitConfig.action_filter_hz), a deviation
+  from the paper's environment, measured in scripts/ablation.py; 0 restores the paper's.
 """
 
 from __future__ import annotations

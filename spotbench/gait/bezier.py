@@ -54,9 +54,11 @@ class GaitConfig:
     timing_range: float = 0.25
     clearance_range: float = 0.5
     residual_range: tuple[float, float, float] = (0.03, 0.02, 0.03)
-    action_filter_hz: float = 0.0
-    """Cut-off of the low-pass filter between policy and gait (spotbench.gait.action_filter);
-    0 passes actions through."""
+    action_filter_hz: float = 4.0
+    """Cut-off of the low-pass filter between policy and gait (spotbench.gait.action_filter); 0
+    passes actions through, as the paper's environment does. Not in the paper; the same for all
+    three algorithms. With it PPO learns (scripts/ablation.py: +41.8 over the open-loop gait,
+    2 SE 15.9, at 150 k steps) where without it every setting tried fell 90 to 650 below."""
     startup: float = 1.0
     """Seconds over which the stride grows from 0 to full after a reset. Starting at full stride
     from a standstill kicks the robot into a 20 degree turn in its first step; real robots ramp."""
