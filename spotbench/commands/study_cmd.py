@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from spotbench.envs.config import SENSING, TERRAINS
+from spotbench.errors import UsageError
+from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
+
+if TYPE_CHECKING:
+    from spotbench.study.spec import StudySpec
+
+EXECUTORS = ("local", "ray")
 
 
 def register_study(sub: argparse._SubParsersAction) -> None:
@@ -19,6 +27,11 @@ def register_study(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, help="number of seeds (0 .. N-1)")
     p.add_argument("--steps", type=int, help="env steps per run (the same for every algorithm)")
     p.add_argument("--workers", type=int, help="environment workers per run")
+    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device of every run (recorded in its config.json); cuda without a CUDA device is an error")
+    p.add_argument("--executor", choices=EXECUTORS, default="local", help="local process pool, or Ray tasks (a local Ray instance, or a cluster with --ray-address)")
+    p.add_argument("--ray-address", metavar="ADDRESS", help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT (with --executor ray)")
+    p.add_argument("--dry-run", action="store_true", help="print the jobs, env steps, updates and estimated core-hours and wall time; write nothing")
+    p.add_argument("--cluster-cpus", type=int, nargs="+", metavar="N", help="cluster sizes for the dry run's wall time (default 16 64 256)")
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run_study_cmd)
@@ -34,13 +47,40 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     from spotbench.report.build import write_report
     from spotbench.study.runner import run_study
     from spotbench.study.spec import make_spec
+    from spotbench.train.device import resolve_device
 
     spec = make_spec(args.preset, algos=args.algos, terrains=args.terrains, sensing=args.sensing, seeds=args.seeds, steps=args.steps, workers=args.workers)
-    study = run_study(spec, args.out, progress=not args.no_progress)
+    if args.ray_address is not None and args.executor != "ray":
+        raise UsageError("--ray-address needs --executor ray")
+    if args.cluster_cpus is not None and (not args.dry_run or min(args.cluster_cpus) < 1):
+        raise UsageError("--cluster-cpus takes positive numbers, with --dry-run")
+    # The local pool runs here, so the device is checked here; a Ray job's device is checked on
+    # the node that runs it, and the cluster's GPUs by the executor.
+    device = resolve_device(args.device) if args.executor == "local" else args.device
+    if args.dry_run:
+        print(_plan_text(spec, args.out, device, args.cluster_cpus))
+        return 0
+    executor = None
+    if args.executor == "ray":
+        from spotbench.study.ray_executor import RayExecutor
+
+        executor = RayExecutor(args.ray_address)
+    study = run_study(spec, args.out, executor=executor, progress=not args.no_progress, device=device)
     print(f"study finished: {study}")
     if not args.no_report:
         print(f"report: {write_report(study)}")
     return 0
+
+
+def _plan_text(spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list[int] | None) -> str:
+    import os
+
+    from spotbench.study.estimate import DEFAULT_CLUSTER_CPUS, format_plan, load_rates
+    from spotbench.study.runner import check_spec, local_parallel, plan
+
+    check_spec(spec, study_dir)
+    jobs = plan(spec, study_dir, device)
+    return format_plan(spec, jobs, study_dir, load_rates(), os.cpu_count() or 1, local_parallel(spec), cluster_cpus or DEFAULT_CLUSTER_CPUS)
 
 
 def run_report_cmd(args: argparse.Namespace) -> int:

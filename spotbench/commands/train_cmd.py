@@ -9,6 +9,7 @@ from typing import Any
 
 from spotbench.envs.config import SENSING, TERRAINS, scenario_name
 from spotbench.errors import UsageError
+from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
 
 
@@ -40,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=int, help="episode length in control steps (default 500, the same for every algorithm)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE", help="override a Table 1 hyperparameter (recorded in config.json)")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device (recorded in config.json); cuda without a CUDA device is an error")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--force", action="store_true", help="delete an existing run directory and start over")
     p.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run directory")
@@ -48,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from spotbench.train.device import resolve_device
     from spotbench.train.runner import train
 
     if args.workers is not None and args.workers < 1:
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         force=args.force,
         tensorboard=args.tensorboard,
         threads=args.threads,
+        device=resolve_device(args.device),
         progress=not args.no_progress,
     )
     status = json.loads((path / "status.json").read_text())

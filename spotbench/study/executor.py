@@ -1,8 +1,8 @@
 """How a study's jobs run. The interface is one method, `run(jobs, on_done)`: a job is a
 picklable description, executed by `execute_job`, which is idempotent (it skips what is already
 on disk), so any executor may run a job twice or after a crash. The default runs jobs in local
-processes, as many at once as fit the cores; a distributed executor (a cluster queue) needs only
-to ship `execute_job(job)` calls to its machines over a shared filesystem.
+processes, as many at once as fit the cores; `RayExecutor` (ray_executor.py) ships the same
+`execute_job(job)` calls to the machines of a Ray cluster over a shared filesystem.
 """
 
 from __future__ import annotations

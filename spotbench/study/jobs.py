@@ -36,10 +36,24 @@ class Job:
     workers: int
     conditions: tuple[EvalCondition, ...]
     hyperparams: dict[str, Any] = field(default_factory=dict)
+    device: str = "cpu"
+    """'cpu', 'cuda' or 'auto', resolved where the job runs (spotbench.train.device)."""
 
     @property
     def label(self) -> str:
         return f"{self.algo} {self.scenario}" + ("" if self.algo == "open-loop" else f" seed {self.seed}")
+
+    @property
+    def cpus(self) -> int:
+        """Cores the job keeps busy: ARS and PPO run `workers` environment processes; SAC
+        collects with one environment on one torch thread; the open-loop gait is one rollout."""
+        return self.workers if self.algo in ("ars", "ppo") else 1
+
+    @property
+    def gpus(self) -> int:
+        """A whole GPU for a training run asked to use CUDA; none otherwise ('auto' asks for none,
+        so a scheduler never reserves a GPU that the run might not use)."""
+        return 1 if self.device == "cuda" and self.algo != "open-loop" else 0
 
 
 def conditions_for(scenario: str) -> tuple[EvalCondition, ...]:
@@ -60,13 +74,26 @@ def _locked(folder: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def is_done(job: Job) -> bool:
+    """Whether everything the job writes is already on disk (a finished run is never reopened)."""
+    from spotbench.evaluate.evaluator import eval_path
+    from spotbench.train.rundir import RunDir
+
+    trained = job.algo == "open-loop" or RunDir(job.out_dir).state() == "finished"
+    return trained and all(eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file() for c in job.conditions)
+
+
 def execute_job(job: Job) -> str:
     """Run a job to completion, skipping whatever is already done; returns a one-line summary."""
+    if is_done(job):
+        return f"{job.label}: already done -> {job.out_dir}"
     import torch
 
     from spotbench.evaluate.evaluator import eval_path, evaluate_open_loop, evaluate_run
+    from spotbench.train.device import resolve_device
     from spotbench.train.runner import train
 
+    device = resolve_device(job.device)
     torch.set_num_threads(1)
     with _locked(job.out_dir):
         if job.algo != "open-loop":
@@ -82,6 +109,7 @@ def execute_job(job: Job) -> str:
                 horizon=job.horizon,
                 hyperparams=job.hyperparams,
                 resume=True,
+                device=device,
                 progress=False,
             )
         for c in job.conditions:

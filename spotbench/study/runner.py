@@ -28,10 +28,9 @@ def open_loop_dir(study_dir: Path, scenario: str) -> Path:
     return Path(study_dir) / "open-loop" / scenario
 
 
-def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
+def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
     """Open-loop references first (cheap), then the runs, largest cost last-in-first-out free."""
-    cores = os.cpu_count() or 1
-    workers = spec.workers or cores
+    workers = spec.workers or os.cpu_count() or 1
     eval_every = max(1, spec.steps // spec.eval_points)
     jobs = [
         Job("open-loop", sc, 0, open_loop_dir(study_dir, sc), 0, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, 1, conditions_for(sc))
@@ -41,7 +40,7 @@ def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
         for sc in spec.scenarios:
             for algo in spec.algos:
                 jobs.append(
-                    Job(algo, sc, seed, run_dir(study_dir, algo, sc, seed), spec.steps, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, workers, conditions_for(sc), dict(spec.hyperparams.get(algo, {})))
+                    Job(algo, sc, seed, run_dir(study_dir, algo, sc, seed), spec.steps, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, workers, conditions_for(sc), dict(spec.hyperparams.get(algo, {})), device)
                 )
     return jobs
 
@@ -56,23 +55,33 @@ def load_spec(study_dir: Path) -> dict:
         raise UsageError(f"corrupt {path}: {exc}") from None
 
 
-def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True) -> Path:
-    """Run (or continue) a study. A study directory keeps its first spec: rerunning it with a
-    different grid or budget is refused rather than mixing results."""
-    study_dir = Path(study_dir)
-    record = spec.as_dict()
-    spec_path = study_dir / "study.json"
-    if spec_path.is_file():
-        previous = load_spec(study_dir)
-        if json.loads(json.dumps(record)) != previous:
-            changed = sorted(k for k in record if json.loads(json.dumps(record[k])) != previous.get(k))
-            raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
-    else:
-        write_json(spec_path, record)
-    jobs = plan(spec, study_dir)
+def local_parallel(spec: StudySpec) -> int:
+    """Jobs the local process pool runs at once: as many runs of `workers` cores as fit here."""
     cores = os.cpu_count() or 1
-    workers = spec.workers or cores
-    executor = executor or LocalExecutor(max(1, cores // workers))
+    return max(1, cores // (spec.workers or cores))
+
+
+def check_spec(spec: StudySpec, study_dir: Path) -> bool:
+    """Whether `study_dir` already holds this study; refuses one that holds a different spec
+    (rerunning with a different grid or budget would mix results)."""
+    record = spec.as_dict()
+    if not (Path(study_dir) / "study.json").is_file():
+        return False
+    previous = load_spec(study_dir)
+    if json.loads(json.dumps(record)) != previous:
+        changed = sorted(k for k in record if json.loads(json.dumps(record[k])) != previous.get(k))
+        raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
+    return True
+
+
+def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True, device: str = "cpu") -> Path:
+    """Run (or continue) a study, every run on `device`. A study directory keeps its first spec."""
+    study_dir = Path(study_dir)
+    if not check_spec(spec, study_dir):
+        write_json(study_dir / "study.json", spec.as_dict())
+    jobs = plan(spec, study_dir, device)
+    cores = os.cpu_count() or 1
+    executor = executor or LocalExecutor(local_parallel(spec))
     bar = None
     if progress:
         from tqdm import tqdm

@@ -80,8 +80,8 @@ def versions() -> dict[str, str]:
     }
 
 
-def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
-    common = {"seed": seed, "device": "cpu", "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
+def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None, device: str = "cpu") -> tuple[BaseAlgorithm, VecEnv]:
+    common = {"seed": seed, "device": device, "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
     if algo == "ars":
         from sb3_contrib import ARS
 
@@ -137,7 +137,7 @@ def _build(algo: str, params: Any, config: EnvConfig, seed: int, workers: int, t
     return model, env
 
 
-def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, tensorboard: Path | None, device: str = "cpu") -> tuple[BaseAlgorithm, VecEnv]:
     ckpt = run.checkpoint
     cls = algorithm_class(algo)
     if algo == "ars" and (ckpt / NORMALIZER_FILE).is_file():
@@ -145,7 +145,7 @@ def _load(algo: str, run: RunDir, config: EnvConfig, seed: int, workers: int, te
     else:
         env = _vec_env(config, workers if algo == "ppo" else 1)
     try:
-        model = cls.load(ckpt / MODEL_FILE, env=env, device="cpu", tensorboard_log=str(tensorboard) if tensorboard else None)
+        model = cls.load(ckpt / MODEL_FILE, env=env, device=device, tensorboard_log=str(tensorboard) if tensorboard else None)
         if algo == "sac" and (ckpt / "replay_buffer.pkl").is_file():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     except (ValueError, OSError, EOFError, KeyError) as exc:
@@ -266,6 +266,7 @@ def train(
     force: bool = False,
     tensorboard: bool = False,
     threads: int = 1,
+    device: str = "cpu",
     progress: bool = True,
 ) -> Path:
     """Train `algo` in `scenario_id` ('flat-contact', 'rough-no-contact', ...) for `total_steps`
@@ -304,6 +305,7 @@ def train(
         "seed": seed,
         "total_steps": total_steps,
         "workers": workers,
+        "device": device,
         "eval_every": eval_every,
         "eval_seeds": [EVAL_SEED_BASE + i for i in range(eval_episodes)],
         "hyperparams": asdict(params),
@@ -337,12 +339,12 @@ def train(
         ckpt = run.checkpoint_state()
         rows = run.curve_rows()
         if ckpt is not None:
-            model, env = _load(algo, run, config, seed, workers, tb)
+            model, env = _load(algo, run, config, seed, workers, tb, device)
             rows = [r for r in rows if r["env_steps"] <= ckpt["env_steps"]]
             run.write_curve(rows)
             wall_offset = float(ckpt["wall_s"])
         else:
-            model, env = _build(algo, params, config, seed, workers, tb)
+            model, env = _build(algo, params, config, seed, workers, tb, device)
             rows, wall_offset = [], 0.0
         bar = None
         if progress:

@@ -1,0 +1,178 @@
+"""Can SAC train faster on this CPU? Candidates side by side, in one run, on the study's own SAC.
+
+Every candidate is the SAC that `spotbench train` and the study build (the trainer's builder:
+Table 1, the project's initialisation of the mean and log-std heads), at one gradient step per
+environment step, 2x256 networks, batch 256; only the execution differs:
+
+- baseline           today's trainer: 1 env, an update after every env step, 1 torch thread
+- threads2           the same with torch.set_num_threads(2)
+- freq8              train_freq 8, gradient_steps 8 (8 env steps, then 8 updates)
+- envs2              2 environments (the trainer's subprocess vec env), gradient_steps 2
+                     per vectorised step
+
+Each candidate first fills the buffer with `learning_starts` random steps (untimed), then is timed
+over `--steps` env steps; the candidates take turns `--repeats` times so that other load on the
+machine falls on all of them alike, and the best repeat counts. Beside them: the updates alone
+(`model.train` on the filled buffer, 1 and 2 threads), the FLOPs of one update and this CPU's
+float32 matrix-multiply rate at the networks' size, which bound what any SAC implementation at
+this update-to-data ratio can reach here. Overlapping collection with updates (RL Zoo's
+ParallelTrainCallback) can at best hide the collection time; its bound is printed from the same
+measurements.
+
+    python benchmarks/sac_speed.py [--steps 1200] [--repeats 2] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import torch
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+from spotbench.train import runner
+from spotbench.train.hyperparams import params_for
+
+SCENARIO = "flat-contact"
+
+
+@dataclass(frozen=True)
+class Candidate:
+    name: str
+    threads: int = 1
+    train_freq: int = 1
+    gradient_steps: int = 1
+    n_envs: int = 1
+
+    @property
+    def updates_per_env_step(self) -> float:
+        return self.gradient_steps / (self.train_freq * self.n_envs)
+
+
+CANDIDATES = (
+    Candidate("baseline"),
+    Candidate("threads2", threads=2),
+    Candidate("freq8", train_freq=8, gradient_steps=8),
+    Candidate("envs2", gradient_steps=2, n_envs=2),
+)
+
+
+@contextmanager
+def _envs(n_envs: int) -> Iterator[None]:
+    """The trainer's builder with its env factory asked for `n_envs` environments: exactly the
+    change that adopting vectorised collection would make to it."""
+    original = runner._vec_env
+    if n_envs > 1:
+        runner._vec_env = lambda config, workers=1: original(config, n_envs)  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        runner._vec_env = original  # type: ignore[assignment]
+
+
+def build(candidate: Candidate, seed: int = 0):  # noqa: ANN201 (an SB3 SAC and its VecEnv)
+    """The study's SAC (runner._build), with the candidate's collection schedule."""
+    params = params_for("sac", {"gradient_steps": candidate.gradient_steps})
+    with _envs(candidate.n_envs):
+        model, env = runner._build("sac", params, runner.env_config_for(SCENARIO), seed, 1, None)
+    model.train_freq = TrainFreq(candidate.train_freq, TrainFrequencyUnit.STEP)
+    return model, env, params
+
+
+def env_steps_per_s(candidate: Candidate, steps: int) -> float:
+    torch.set_num_threads(candidate.threads)
+    model, env, params = build(candidate)
+    try:
+        model.learn(params.learning_starts)
+        before = model.num_timesteps
+        start = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        return (model.num_timesteps - before) / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def updates_per_s(threads: int, updates: int = 200) -> float:
+    """Gradient updates alone on a buffer of `learning_starts` random steps."""
+    torch.set_num_threads(threads)
+    model, env, params = build(CANDIDATES[0])
+    try:
+        model.learn(params.learning_starts + 1)
+        start = time.perf_counter()
+        model.train(gradient_steps=updates, batch_size=params.batch_size)
+        return updates / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def update_flops(obs: int, act: int, hidden: tuple[int, ...], batch: int) -> float:
+    """FLOPs of one SB3 SAC gradient step: the actor on obs and next obs, the two target critics,
+    the two critics forward and backward for their loss, and the actor loss back through the
+    critics into the actor (a backward pass costs about twice its forward pass)."""
+
+    def macs(sizes: list[int]) -> int:
+        return sum(a * b for a, b in zip(sizes, sizes[1:]))
+
+    actor = macs([obs, *hidden, 2 * act])  # mean and log-std heads
+    critic = macs([obs + act, *hidden, 1])
+    total = actor + (actor + 2 * critic) + 3 * 2 * critic + (3 * 2 * critic + 2 * actor)
+    return 2.0 * total * batch
+
+
+def matmul_flops_per_s(n: int, threads: int, repeats: int = 400) -> float:
+    """float32 n x n by n x n products, the networks' dominant shape at batch n."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(20):
+        a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2.0 * n**3 * repeats / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=1200, help="timed env steps per candidate and repeat")
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--json", help="also write the results here")
+    args = parser.parse_args()
+
+    runs: dict[str, list[float]] = {c.name: [] for c in CANDIDATES}
+    for _ in range(args.repeats):
+        for c in CANDIDATES:
+            runs[c.name].append(env_steps_per_s(c, args.steps))
+            print(f"  {c.name}: {runs[c.name][-1]:.1f} env steps/s", flush=True)
+    best = {name: max(rates) for name, rates in runs.items()}
+    alone = {t: updates_per_s(t) for t in (1, 2)}
+    p = params_for("sac")
+    config = runner.env_config_for(SCENARIO)
+    env = runner._make_env(config)
+    obs, act = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    flops = update_flops(obs, act, p.net_arch, p.batch_size)
+    mm = {t: matmul_flops_per_s(p.net_arch[0], t) for t in (1, 2)}
+
+    base = best["baseline"]
+    print(f"\nSAC env steps/s, {args.steps} timed steps after {p.learning_starts} random ones, best of {args.repeats} ({platform.processor() or platform.machine()}):")
+    print(f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}")
+    for c in CANDIDATES:
+        print(f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x")
+    step_s, update_s = 1 / base, 1 / alone[1]
+    collect_s = max(step_s - update_s, 0.0)
+    print(f"updates alone: {alone[1]:.1f}/s (1 thread), {alone[2]:.1f}/s (2 threads)")
+    print(f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: {mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)")
+    print(f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it")
+    print(f"overlap bound (collection {collect_s * 1e3:.1f} ms hidden behind a {update_s * 1e3:.1f} ms update, on a second core): {step_s / max(update_s, collect_s):.2f}x")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"runs": runs, "best": best, "updates_alone": alone, "update_flops": flops, "matmul_flops_per_s": mm, "steps": args.steps}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

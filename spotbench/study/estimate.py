@@ -1,0 +1,152 @@
+"""What a study will cost before it runs (`spotbench study --dry-run`): its jobs, the environment
+steps and updates per algorithm, and the core-hours and wall time they take, here and on a cluster.
+
+The rates are measurements, not guesses: `rates.json` beside this file holds the training rates
+of `benchmarks/training_speed.py` and the evaluation rates of `spotbench bench`, with the machine
+they were measured on (`python benchmarks/training_speed.py --record` rewrites it for yours).
+Training cost is core-seconds per env step (a run on K workers measured at R steps/s costs K / R);
+evaluation is single-core rollouts of full episodes, an upper bound since falls end episodes early.
+Wall time assumes the jobs pack the cores perfectly and is never less than the longest job.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from spotbench.study.jobs import Job, is_done
+from spotbench.study.spec import StudySpec
+from spotbench.train.hyperparams import ARSParams, PPOParams, SACParams, params_for
+
+RATES_FILE = Path(__file__).with_name("rates.json")
+DEFAULT_CLUSTER_CPUS = (16, 64, 256)
+
+
+@dataclass(frozen=True)
+class Rates:
+    machine: str
+    source: str
+    train: dict[str, tuple[int, float]]
+    """algorithm -> (environment workers, training env steps/s) as measured."""
+    evaluation: dict[str, float]
+    """terrain -> single-core env steps/s."""
+
+    def train_core_s_per_step(self, algo: str) -> float:
+        workers, rate = self.train[algo]
+        return workers / rate
+
+
+def load_rates(path: Path = RATES_FILE) -> Rates:
+    data = json.loads(Path(path).read_text())
+    return Rates(
+        machine=data["machine"],
+        source=data["source"],
+        train={algo: (int(v["workers"]), float(v["env_steps_per_s"])) for algo, v in data["train"].items()},
+        evaluation={terrain: float(v) for terrain, v in data["eval_env_steps_per_s"].items()},
+    )
+
+
+def updates(algo: str, steps: int, params: ARSParams | SACParams | PPOParams, horizon: int) -> int:
+    """Updates one run makes: SAC's and PPO's gradient steps, ARS's policy updates (at least:
+    episodes cut short by falls leave room for more)."""
+    if isinstance(params, SACParams):
+        return max(0, steps - params.learning_starts) * params.gradient_steps
+    if isinstance(params, PPOParams):
+        return math.ceil(steps / params.rollout_length) * params.n_epochs * math.ceil(params.rollout_length / params.batch_size)
+    return steps // (2 * params.n_delta * horizon)
+
+
+@dataclass(frozen=True)
+class JobCost:
+    job: Job
+    train_steps: int
+    eval_steps: int
+    wall_s: float
+    """On the job's own cores (job.cpus)."""
+
+    @property
+    def core_s(self) -> float:
+        return self.wall_s * self.job.cpus
+
+
+def job_cost(job: Job, rates: Rates) -> JobCost:
+    episode = job.horizon
+    final = [(c.terrain, job.final_episodes * episode) for c in job.conditions]
+    if job.algo == "open-loop":
+        evals, train_s = final, 0.0
+    else:
+        own = job.conditions[0].terrain
+        curve_points = math.ceil(job.steps / job.eval_every) + 1
+        evals = final + [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
+        train_s = job.steps * rates.train_core_s_per_step(job.algo) / job.cpus
+    eval_s = sum(n / rates.evaluation[terrain] for terrain, n in evals)
+    return JobCost(job, job.steps if job.algo != "open-loop" else 0, sum(n for _, n in evals), train_s + eval_s)
+
+
+def pool_wall_s(costs: Sequence[JobCost], slots: int) -> float:
+    """The local process pool: `slots` jobs at a time, whatever each one's cores."""
+    longest = max((c.wall_s for c in costs), default=0.0)
+    return max(sum(c.wall_s for c in costs) / slots, longest)
+
+
+def cluster_wall_s(costs: Sequence[JobCost], cpus: int) -> float:
+    """A CPU-aware scheduler (Ray) on `cpus` cores: each job holds job.cpus of them."""
+    longest = max((c.wall_s for c in costs), default=0.0)
+    return max(sum(c.core_s for c in costs) / cpus, longest)
+
+
+def duration(seconds: float) -> str:
+    if seconds >= 2 * 86400:
+        return f"{seconds / 86400:.1f} days"
+    if seconds >= 2 * 3600:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 60:.0f} min"
+
+
+def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Rates, cores: int, slots: int, cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS) -> str:
+    """The dry-run report, as printed: `cores` and `slots` are this machine's and its local
+    executor's jobs at a time."""
+    todo = [job for job in jobs if not is_done(job)]
+    costs = [job_cost(job, rates) for job in todo]
+    runs = [job for job in jobs if job.algo != "open-loop"]
+    lines = [
+        f"study {spec.preset!r} into {study_dir} (dry run: nothing written)",
+        f"{len(jobs)} jobs: {len(jobs) - len(runs)} open-loop references and {len(runs)} training runs ({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
+        + (f"; {len(jobs) - len(todo)} already done in {study_dir} (not counted)" if len(todo) < len(jobs) else ""),
+        "",
+        f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}",
+    ]
+    groups: dict[tuple[str, str], list[JobCost]] = {}
+    for cost in costs:
+        groups.setdefault((cost.job.algo, cost.job.scenario), []).append(cost)
+    for (algo, scenario), group in groups.items():
+        seeds = "" if algo == "open-loop" else f" seeds {','.join(str(c.job.seed) for c in group)}"
+        lines.append(f"{algo + ' ' + scenario + seeds:36} {len(group):4d} {group[0].job.cpus:4d} {duration(max(c.wall_s for c in group)):>10}")
+    lines += ["", f"{'algorithm':10} {'runs':>4} {'train env steps':>16} {'eval env steps':>15} {'updates':>18} {'core-hours':>10}"]
+    for algo in (*spec.algos, "open-loop"):
+        group = [c for c in costs if c.job.algo == algo]
+        if not group:
+            continue
+        count = ""
+        if algo != "open-loop":
+            n = sum(updates(algo, c.job.steps, params_for(algo, c.job.hyperparams), c.job.horizon) for c in group)
+            count = f">={n:,} policy" if algo == "ars" else f"{n:,} gradient"
+        lines.append(f"{algo:10} {len(group):4d} {sum(c.train_steps for c in group):16,} {sum(c.eval_steps for c in group):15,} {count:>18} {sum(c.core_s for c in group) / 3600:10,.1f}")
+    total = sum(c.core_s for c in costs)
+    lines += [
+        f"{'total':10} {len(costs):4d} {sum(c.train_steps for c in costs):16,} {sum(c.eval_steps for c in costs):15,} {'':>18} {total / 3600:10,.1f}",
+        "(eval env steps: at most, episodes that fall end early; ARS's updates: at least, for the same reason)",
+        "",
+        f"wall time, this machine ({cores} cores, local executor, {slots} {'job' if slots == 1 else 'jobs'} at a time): {duration(pool_wall_s(costs, slots))}",
+        f"wall time, Ray on this machine ({cores} CPUs): {duration(cluster_wall_s(costs, cores))}",
+    ]
+    for cpus in cluster_cpus:
+        lines.append(f"wall time, Ray cluster of {cpus} CPUs: {duration(cluster_wall_s(costs, cpus))}")
+    if costs:
+        longest = max(costs, key=lambda c: c.wall_s)
+        lines.append(f"  (never less than the longest job, {longest.job.label}: {duration(longest.wall_s)})")
+    lines.append(f"rates: {rates.source}; measured on {rates.machine}")
+    return "\n".join(lines)

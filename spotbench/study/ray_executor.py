@@ -1,0 +1,93 @@
+"""Jobs as Ray tasks, for a study that outgrows one machine.
+
+Every job is one task that asks Ray for the cores it keeps busy (`Job.cpus`) and a GPU where it
+trains on CUDA (`Job.gpus`); Ray retries a task whose worker process or node dies
+(`max_retries`), and the retry resumes the run from its last checkpoint, since jobs are
+idempotent and locked per output folder. Without an address, Ray starts a local instance on this
+machine (its dashboard and logs as usual); with `auto` or HOST:PORT it joins a running cluster
+(`ray start --head` on one node, `ray start --address=HOST:PORT` on the others). Every node needs
+spotbench installed and the study directory on a filesystem that all nodes see at the same path.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from spotbench.errors import UsageError
+from spotbench.study.jobs import Job, execute_job
+
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str) -> None:
+    """Fail at once on an address nothing listens on (Ray itself retries it for minutes)."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise UsageError(f"--ray-address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise UsageError(f"--ray-address {address}: cannot reach a Ray cluster there ({exc.strerror or exc})") from None
+
+
+class RayExecutor:
+    """Jobs as Ray tasks on a local instance (address None) or a cluster ('auto', HOST:PORT)."""
+
+    def __init__(self, address: str | None = None, max_retries: int = 3) -> None:
+        if address not in (None, "auto"):
+            check_reachable(address)
+        self.address, self.max_retries = address, max_retries
+
+    def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
+        import ray
+
+        started = not ray.is_initialized()
+        if started:
+            self._connect(ray)
+        pending: dict[Any, Job] = {}
+        try:
+            _check_resources([n["Resources"] for n in ray.nodes() if n["Alive"]], jobs)
+            task = ray.remote(execute_job)
+            for job in jobs:
+                options = {"num_cpus": job.cpus, "num_gpus": job.gpus, "max_retries": self.max_retries, "name": f"spotbench {job.label}"}
+                pending[task.options(**options).remote(job)] = job
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    job = pending.pop(ref)
+                    on_done(job, _result(ray, ref))
+        finally:
+            for ref in pending:
+                ray.cancel(ref)
+            if started:
+                ray.shutdown()
+
+    def _connect(self, ray: Any) -> None:
+        try:
+            ray.init(address=self.address)
+        except ConnectionError:
+            raise UsageError(f"--ray-address {self.address}: no running Ray cluster found (start one with `ray start --head`)") from None
+        except ValueError as exc:
+            raise UsageError(f"--ray-address {self.address}: {exc}") from None
+
+
+def _result(ray: Any, ref: Any) -> str:
+    """The task's return value; a user's mistake found on a worker stays a one-line error."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        if isinstance(exc.cause, UsageError):
+            raise exc.cause from None
+        raise
+
+
+def _check_resources(nodes: list[dict[str, float]], jobs: Sequence[Job]) -> None:
+    """Refuse jobs that no node could ever run (Ray would wait for them forever)."""
+    most = max((n.get("CPU", 0.0) for n in nodes), default=0.0)
+    need = max(job.cpus for job in jobs)
+    if need > most:
+        raise UsageError(f"a run asks for {need} CPUs (--workers {need}) but the largest Ray node has {most:g}: lower --workers")
+    if any(job.gpus for job in jobs) and not any(n.get("GPU", 0.0) >= 1 for n in nodes):
+        raise UsageError("--device cuda: no node of the Ray cluster has a GPU")
