@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
@@ -136,6 +138,13 @@ def matmul_flops_per_s(n: int, threads: int, repeats: int = 400) -> float:
     return 2.0 * n**3 * repeats / (time.perf_counter() - start)
 
 
+def cpu_name() -> str:
+    """The CPU's model name (Linux), else the architecture."""
+    cpuinfo = Path("/proc/cpuinfo")
+    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")] if cpuinfo.is_file() else []
+    return names[0] if names else platform.machine()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1200, help="timed env steps per candidate and repeat")
@@ -159,7 +168,7 @@ def main() -> None:
     mm = {t: matmul_flops_per_s(p.net_arch[0], t) for t in (1, 2)}
 
     base = best["baseline"]
-    print(f"\nSAC env steps/s, {args.steps} timed steps after {p.learning_starts} random ones, best of {args.repeats} ({platform.processor() or platform.machine()}):")
+    print(f"\nSAC env steps/s, {args.steps} timed steps after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):")
     print(f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}")
     for c in CANDIDATES:
         print(f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x")

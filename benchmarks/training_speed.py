@@ -2,9 +2,12 @@
 
 For ARS and PPO: environment steps per second of a short training run with K workers. For SAC at
 one gradient step per environment step: its training rate beside the rate of its gradient updates
-alone (`model.train` on a filled buffer), which bounds it on a CPU.
+alone (`model.train` on a filled buffer, the study's own SAC), which bounds it on a CPU.
 
-    python benchmarks/training_speed.py [--workers K]
+With --record, the rates (and `spotbench bench`'s evaluation rates) go into
+spotbench/study/rates.json, from which `spotbench study --dry-run` estimates a study's cost.
+
+    python benchmarks/training_speed.py [--workers K] [--record]
 """
 
 from __future__ import annotations
@@ -12,13 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import shutil
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+from sac_speed import cpu_name, updates_per_s
 
+from spotbench.envs.benchmark import measure
+from spotbench.study.estimate import RATES_FILE
+from spotbench.train.rundir import write_json
 from spotbench.train.runner import train
 
 
@@ -29,25 +37,24 @@ def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path) ->
     return status["env_steps"] / (time.perf_counter() - start)
 
 
-def sac_update_rate(updates: int = 300) -> float:
-    from stable_baselines3 import SAC
-
-    from spotbench.envs.spot_env import SpotMicroEnv
-    from spotbench.train.hyperparams import TABLE1
-
-    p = TABLE1["sac"]
-    env = SpotMicroEnv()
-    model = SAC("MlpPolicy", env, learning_rate=p.learning_rate, buffer_size=20_000, batch_size=p.batch_size, tau=p.tau, gamma=p.gamma, ent_coef=f"auto_{p.initial_entropy_coefficient}", policy_kwargs={"net_arch": list(p.net_arch)}, learning_starts=1000, device="cpu", seed=0)
-    model.learn(1100)
-    start = time.perf_counter()
-    model.train(gradient_steps=updates, batch_size=p.batch_size)
-    env.close()
-    return updates / (time.perf_counter() - start)
+def record(rows: dict[str, tuple[float, int]]) -> None:
+    """The measured rates, with the machine they were measured on, for the dry-run estimate."""
+    write_json(
+        RATES_FILE,
+        {
+            "machine": f"{os.cpu_count()}-core {platform.machine()} ({cpu_name()}), Python {platform.python_version()}, torch {torch.__version__}",
+            "source": "benchmarks/training_speed.py --record",
+            "train": {algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()},
+            "eval_env_steps_per_s": {terrain: round(measure(terrain).env_steps_per_s, 1) for terrain in ("flat", "rough")},
+        },
+    )
+    print(f"rates written to {RATES_FILE}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--record", action="store_true", help="write the rates into spotbench/study/rates.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
     folder = Path(tempfile.mkdtemp(prefix="spotbench-speed-"))
@@ -57,13 +64,15 @@ def main() -> None:
             "ppo": (_rate("ppo", 16_384, args.workers, {}, folder), args.workers),
             "sac": (_rate("sac", 3_000, 1, {"learning_starts": 100}, folder), 1),
         }
-        bound = sac_update_rate()
+        bound = updates_per_s(threads=1)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")
     for algo, (rate, workers) in rows.items():
         print(f"{algo:5} {workers:7d} {rate:12.0f}")
     print(f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; SAC training runs at {rows['sac'][0] / bound:.0%} of that bound")
+    if args.record:
+        record(rows)
 
 
 if __name__ == "__main__":

@@ -98,12 +98,18 @@ def cluster_wall_s(costs: Sequence[JobCost], cpus: int) -> float:
     return max(sum(c.core_s for c in costs) / cpus, longest)
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def duration(seconds: float) -> str:
     if seconds >= 2 * 86400:
         return f"{seconds / 86400:.1f} days"
     if seconds >= 2 * 3600:
         return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 60:.0f} min"
+    if seconds >= 120:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds:.0f} s"
 
 
 def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Rates, cores: int, slots: int, cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS) -> str:
@@ -114,7 +120,7 @@ def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Ra
     runs = [job for job in jobs if job.algo != "open-loop"]
     lines = [
         f"study {spec.preset!r} into {study_dir} (dry run: nothing written)",
-        f"{len(jobs)} jobs: {len(jobs) - len(runs)} open-loop references and {len(runs)} training runs ({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
+        f"{_count(len(jobs), 'job')}: {_count(len(jobs) - len(runs), 'open-loop reference')} and {_count(len(runs), 'training run')} ({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
         + (f"; {len(jobs) - len(todo)} already done in {study_dir} (not counted)" if len(todo) < len(jobs) else ""),
         "",
         f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}",

@@ -83,6 +83,18 @@ def is_done(job: Job) -> bool:
     return trained and all(eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file() for c in job.conditions)
 
 
+def _remove_partial_writes(folder: Path) -> None:
+    """Temporary files of an attempt that was killed mid-write (atomic writes go through
+    `.NAME.PID.tmp`); under the folder's lock no other attempt is writing them."""
+    import shutil
+
+    for path in sorted(folder.rglob(".*.tmp"), reverse=True):
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def execute_job(job: Job) -> str:
     """Run a job to completion, skipping whatever is already done; returns a one-line summary."""
     if is_done(job):
@@ -96,6 +108,7 @@ def execute_job(job: Job) -> str:
     device = resolve_device(job.device)
     torch.set_num_threads(1)
     with _locked(job.out_dir):
+        _remove_partial_writes(job.out_dir)
         if job.algo != "open-loop":
             train(
                 job.algo,

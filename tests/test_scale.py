@@ -1,0 +1,160 @@
+"""Scaling out: the Ray executor survives a killed worker, the dry-run plan writes nothing, and
+bad executor, address and device input is a one-line error."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from spotbench.cli import main
+
+ray = pytest.importorskip("ray")
+
+TINY = {
+    "algos": ("ars", "ppo"),
+    "terrains": ("flat",),
+    "sensing": ("contact",),
+    "seeds": 2,
+    "steps": 1200,
+    "horizon": 40,
+    "eval_points": 3,
+    "curve_episodes": 1,
+    "final_episodes": 2,
+    "hyperparams": {"ars": {"n_delta": 2, "n_top": 1}, "ppo": {"rollout_length": 256, "batch_size": 64}},
+}
+"""5 jobs (an open-loop reference, ARS and PPO x 2 seeds) of seconds each."""
+
+
+def _study(study: Path, address: str | None = None) -> list[str]:
+    """A process that runs the tiny study on Ray (a local instance, or the cluster at `address`),
+    printing one line per finished job."""
+    code = (
+        "from spotbench.study.ray_executor import RayExecutor; from spotbench.study.runner import run_study; from spotbench.study.spec import make_spec; "
+        f"run_study(make_spec('quick', **{TINY!r}), {str(study)!r}, executor=RayExecutor({address!r}))"
+    )
+    return [sys.executable, "-c", code]
+
+
+def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
+    return {str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(folder.rglob("*")) if p.is_file() and p.name != ".lock"}
+
+
+def _holder_of(lock: Path) -> int | None:
+    """The process that has `lock` open: the Ray worker running that job."""
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        try:
+            if any(os.readlink(fd) == str(lock) for fd in fd_dir.iterdir()):
+                return int(fd_dir.parent.name)
+        except OSError:
+            continue
+    return None
+
+
+def _finished(study: Path) -> list[Path]:
+    return sorted(p.parent.parent for p in study.glob("runs/*/*/*/eval/rough-contact-randomized.json"))
+
+
+@pytest.mark.slow
+def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
+    study = tmp_path / "study"
+    proc = subprocess.Popen(_study(study), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    victim = before = None
+    deadline = time.time() + 240
+    try:
+        while victim is None and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+            done = _finished(study)
+            # Mid-job: a run with a checkpoint that has not finished, while another has.
+            for run in study.glob("runs/*/*/*"):
+                if done and run not in done and (run / "checkpoint" / "state.json").is_file():
+                    pid = _holder_of(run / ".lock")
+                    if pid is not None:
+                        victim, before = (run, pid), {r: _files(r) for r in done}
+                        break
+        assert victim is not None, "no job was caught mid-run"
+        run, pid = victim
+        assert Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::"), "the lock holder is not a Ray worker"
+        os.kill(pid, signal.SIGKILL)
+        output, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, output
+    runs = sorted(study.glob("runs/*/*/*"))
+    assert [str(r.relative_to(study)) for r in runs] == [f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)]
+    for r in runs:
+        assert json.loads((r / "status.json").read_text())["state"] == "finished"
+        assert len(list((r / "eval").iterdir())) == 3
+        steps = [int(line.split(",")[0]) for line in (r / "learning_curve.csv").read_text().splitlines()[1:]]
+        assert steps == sorted(set(steps)), f"{r}: a learning-curve row was written twice"
+    assert not list(study.rglob("*.tmp")), "a killed attempt left a partial write"
+    for r, files in before.items():
+        assert _files(r) == files, f"{r} was rewritten"
+
+    # Rerun, joining a running Ray instance by its address: nothing is redone or rewritten.
+    everything = {k: v for k, v in _files(study).items() if k != "timing.json"}
+    context = ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        rerun = subprocess.run(_study(study, context.address_info["gcs_address"]), capture_output=True, text=True, timeout=300)
+    finally:
+        ray.shutdown()
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert rerun.stdout.count("already done") == 5
+    assert {k: v for k, v in _files(study).items() if k != "timing.json"} == everything
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "paper"
+    assert main(["study", "--preset", "paper", "--out", str(out), "--dry-run", "--cluster-cpus", "32"]) == 0
+    text = capsys.readouterr().out
+    assert "64 jobs: 4 open-loop references and 60 training runs" in text
+    assert "79,980,000 gradient" in text  # SAC: 20 runs x (4 M - 1000 random steps) x 1 update
+    for needle in ("core-hours", "wall time, this machine", "wall time, Ray cluster of 32 CPUs", "measured on"):
+        assert needle in text
+    assert not out.exists()
+
+    assert main(["study", "--preset", "quick", "--out", str(out), "--dry-run", "--algos", "ars", "--sensing", "contact", "--seeds", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "2 jobs: 1 open-loop reference and 1 training run " in text and "sac" not in text
+    assert not out.exists()
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["study", "--executor", "dask", "--out", "x"], "invalid choice: 'dask'"),
+        (["study", "--executor", "ray", "--ray-address", f"127.0.0.1:{_closed_port()}", "--out", "x"], "cannot reach a Ray cluster"),
+        (["study", "--executor", "ray", "--ray-address", "nowhere", "--out", "x"], "expected auto, HOST:PORT"),
+        (["study", "--ray-address", "auto", "--out", "x"], "--ray-address needs --executor ray"),
+        (["study", "--device", "tpu", "--out", "x"], "invalid choice: 'tpu'"),
+        pytest.param(["study", "--device", "cuda", "--out", "x"], "no CUDA device", marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present")),
+        pytest.param(["train", "--algo", "sac", "--device", "cuda", "--out", "x"], "no CUDA device", marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present")),
+    ],
+)
+def test_bad_scaling_input_is_a_one_line_error(args, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_device_is_recorded_in_config_json(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "ars", "--steps", "200", "--horizon", "20", "--set", "n_delta=2", "--set", "n_top=1", "--eval-episodes", "1", "--workers", "1", "--device", "auto", "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
