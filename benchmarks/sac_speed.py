@@ -19,7 +19,7 @@ this update-to-data ratio can reach here. Overlapping collection with updates (R
 ParallelTrainCallback) can at best hide the collection time; its bound is printed from the same
 measurements.
 
-    python benchmarks/sac_speed.py [--steps 1200] [--repeats 2] [--json out.json]
+    python benchmarks/sac_speed.py [--steps 1200] [--max-seconds 60] [--repeats 2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -86,28 +86,42 @@ def build(candidate: Candidate, seed: int = 0):  # noqa: ANN201 (an SB3 SAC and 
     return model, env, params
 
 
-def env_steps_per_s(candidate: Candidate, steps: int) -> float:
+CHUNK = 64
+"""Env steps per timed `learn` call: a multiple of every candidate's train_freq x envs."""
+
+
+def env_steps_per_s(candidate: Candidate, steps: int, max_s: float) -> tuple[float, int, float]:
+    """Training env steps/s after the random warm-up, over `steps` steps or `max_s` seconds,
+    whichever ends first (on a loaded machine a candidate can crawl); the steps timed; and the
+    warm-up's env steps/s (collection alone: random actions, no updates)."""
     torch.set_num_threads(candidate.threads)
     model, env, params = build(candidate)
     try:
+        start = time.perf_counter()
         model.learn(params.learning_starts)
+        collect = model.num_timesteps / (time.perf_counter() - start)
         before = model.num_timesteps
         start = time.perf_counter()
-        model.learn(steps, reset_num_timesteps=False)
-        return (model.num_timesteps - before) / (time.perf_counter() - start)
+        while model.num_timesteps - before < steps and time.perf_counter() - start < max_s:
+            model.learn(CHUNK, reset_num_timesteps=False)
+        timed = model.num_timesteps - before
+        return timed / (time.perf_counter() - start), timed, collect
     finally:
         env.close()
 
 
-def updates_per_s(threads: int, updates: int = 200) -> float:
-    """Gradient updates alone on a buffer of `learning_starts` random steps."""
+def updates_per_s(threads: int, updates: int = 200, max_s: float = 30.0) -> float:
+    """Gradient updates alone on a buffer of `learning_starts` random steps (`updates` of them,
+    or as many as `max_s` seconds allow)."""
     torch.set_num_threads(threads)
     model, env, params = build(CANDIDATES[0])
     try:
         model.learn(params.learning_starts + 1)
-        start = time.perf_counter()
-        model.train(gradient_steps=updates, batch_size=params.batch_size)
-        return updates / (time.perf_counter() - start)
+        done, start = 0, time.perf_counter()
+        while done < updates and time.perf_counter() - start < max_s:
+            model.train(gradient_steps=10, batch_size=params.batch_size)
+            done += 10
+        return done / (time.perf_counter() - start)
     finally:
         env.close()
 
@@ -148,15 +162,20 @@ def cpu_name() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1200, help="timed env steps per candidate and repeat")
+    parser.add_argument("--max-seconds", type=float, default=60.0, help="cap on each candidate's timed part")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args()
 
     runs: dict[str, list[float]] = {c.name: [] for c in CANDIDATES}
+    collect: list[float] = []
     for _ in range(args.repeats):
         for c in CANDIDATES:
-            runs[c.name].append(env_steps_per_s(c, args.steps))
-            print(f"  {c.name}: {runs[c.name][-1]:.1f} env steps/s", flush=True)
+            rate, timed, collect_rate = env_steps_per_s(c, args.steps, args.max_seconds)
+            runs[c.name].append(rate)
+            if c == CANDIDATES[0]:
+                collect.append(collect_rate)
+            print(f"  {c.name}: {rate:.1f} env steps/s over {timed} steps", flush=True)
     best = {name: max(rates) for name, rates in runs.items()}
     alone = {t: updates_per_s(t) for t in (1, 2)}
     p = params_for("sac")
@@ -168,19 +187,21 @@ def main() -> None:
     mm = {t: matmul_flops_per_s(p.net_arch[0], t) for t in (1, 2)}
 
     base = best["baseline"]
-    print(f"\nSAC env steps/s, {args.steps} timed steps after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):")
+    print(f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):")
     print(f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}")
     for c in CANDIDATES:
         print(f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x")
-    step_s, update_s = 1 / base, 1 / alone[1]
-    collect_s = max(step_s - update_s, 0.0)
+    # Overlap: collection (its warm-up rate, random actions) on one core while the rest of a
+    # training step, the update, runs on the other.
+    step_s, collect_s = 1 / base, 1 / max(collect)
+    update_s = step_s - collect_s
     print(f"updates alone: {alone[1]:.1f}/s (1 thread), {alone[2]:.1f}/s (2 threads)")
     print(f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: {mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)")
     print(f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it")
-    print(f"overlap bound (collection {collect_s * 1e3:.1f} ms hidden behind a {update_s * 1e3:.1f} ms update, on a second core): {step_s / max(update_s, collect_s):.2f}x")
+    print(f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"runs": runs, "best": best, "updates_alone": alone, "update_flops": flops, "matmul_flops_per_s": mm, "steps": args.steps}, f, indent=2)
+            json.dump({"runs": runs, "best": best, "collect_env_steps_per_s": collect, "updates_alone": alone, "update_flops": flops, "matmul_flops_per_s": mm, "steps": args.steps}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -16,8 +16,7 @@ import pytest
 import torch
 
 from spotbench.cli import main
-
-ray = pytest.importorskip("ray")
+from spotbench.errors import UsageError
 
 TINY = {
     "algos": ("ars", "ppo"),
@@ -65,6 +64,7 @@ def _finished(study: Path) -> list[Path]:
 
 @pytest.mark.slow
 def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
+    ray = pytest.importorskip("ray")
     study = tmp_path / "study"
     proc = subprocess.Popen(_study(study), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     victim = before = None
@@ -89,6 +89,7 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, output
+    assert "will be retried" in output, output  # Ray's own retry, not a lucky finish
     runs = sorted(study.glob("runs/*/*/*"))
     assert [str(r.relative_to(study)) for r in runs] == [f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)]
     for r in runs:
@@ -158,3 +159,18 @@ def test_the_device_is_recorded_in_config_json(tmp_path):
     out = tmp_path / "run"
     assert main(["train", "--algo", "ars", "--steps", "200", "--horizon", "20", "--set", "n_delta=2", "--set", "n_top=1", "--eval-episodes", "1", "--workers", "1", "--device", "auto", "--out", str(out), "--no-progress"]) == 0
     assert json.loads((out / "config.json").read_text())["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def test_ray_jobs_ask_for_what_they_use_and_impossible_requests_are_refused(tmp_path):
+    from spotbench.study.ray_executor import _check_resources
+    from spotbench.study.runner import plan
+    from spotbench.study.spec import make_spec
+
+    jobs = plan(make_spec("paper", workers=4), tmp_path, device="cuda")
+    asks = {(j.algo, j.cpus, j.gpus) for j in jobs}
+    assert asks == {("open-loop", 1, 0), ("ars", 4, 1), ("sac", 1, 1), ("ppo", 4, 1)}
+    _check_resources([{"CPU": 2.0}, {"CPU": 8.0, "GPU": 1.0}], jobs)
+    with pytest.raises(UsageError, match="asks for 4 CPUs"):
+        _check_resources([{"CPU": 2.0, "GPU": 1.0}], jobs)
+    with pytest.raises(UsageError, match="no node of the Ray cluster has a GPU"):
+        _check_resources([{"CPU": 8.0}], jobs)
