@@ -11,6 +11,7 @@ spotbench installed and the study directory on a filesystem that all nodes see a
 
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -21,31 +22,56 @@ from spotbench.study.jobs import Job, execute_job
 CONNECT_TIMEOUT_S = 5.0
 
 
-def check_reachable(address: str) -> None:
+def check_reachable(address: str, source: str = "--ray-address") -> None:
     """Fail at once on an address nothing listens on (Ray itself retries it for minutes)."""
     host, sep, port = address.removeprefix("ray://").rpartition(":")
     if not sep or not host or not port.isdigit():
-        raise UsageError(f"--ray-address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+        raise UsageError(f"{source} {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
     try:
-        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
     except OSError as exc:
-        raise UsageError(f"--ray-address {address}: cannot reach a Ray cluster there ({exc.strerror or exc})") from None
+        raise UsageError(f"{source} {address}: cannot reach a Ray cluster there ({exc.strerror or exc})") from None
+
+
+def resolve_address(address: str | None) -> str:
+    """What to pass to ray.init: 'local' (a new instance on this machine, even beside a running
+    one) or the reachable address of a cluster to join. RAY_ADDRESS, which users of Ray expect
+    to work, stands in for a missing or `auto` address; `auto` is otherwise looked up as Ray does
+    it (Ray is pinned, so its lookup is stable), so that a missing cluster is an error before
+    anything is written, not a wait."""
+    from_env = os.environ.get("RAY_ADDRESS") if address in (None, "auto") else None
+    if address is None and not from_env:
+        return "local"
+    if address not in (None, "auto"):
+        check_reachable(address)
+        return address
+    from ray._private.services import canonicalize_bootstrap_address
+
+    source = "RAY_ADDRESS" if from_env else "--ray-address"
+    try:
+        resolved = canonicalize_bootstrap_address("auto")
+    except ConnectionError:
+        raise UsageError(f"{source} {from_env or address}: no running Ray cluster found (start one with `ray start --head`)") from None
+    except ValueError as exc:
+        raise UsageError(f"{source}: {exc}") from None
+    if resolved is None:  # RAY_ADDRESS=local
+        return "local"
+    check_reachable(resolved, source)
+    return resolved
 
 
 class RayExecutor:
     """Jobs as Ray tasks on a local instance (address None) or a cluster ('auto', HOST:PORT)."""
 
     def __init__(self, address: str | None = None, max_retries: int = 3) -> None:
-        if address not in (None, "auto"):
-            check_reachable(address)
-        self.address, self.max_retries = address, max_retries
+        self.address, self.max_retries = resolve_address(address), max_retries
 
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
         import ray
 
         started = not ray.is_initialized()
         if started:
-            self._connect(ray)
+            ray.init(address=self.address)
         pending: dict[Any, Job] = {}
         try:
             _check_resources([n["Resources"] for n in ray.nodes() if n["Alive"]], jobs)
@@ -64,13 +90,6 @@ class RayExecutor:
             if started:
                 ray.shutdown()
 
-    def _connect(self, ray: Any) -> None:
-        try:
-            ray.init(address=self.address)
-        except ConnectionError:
-            raise UsageError(f"--ray-address {self.address}: no running Ray cluster found (start one with `ray start --head`)") from None
-        except ValueError as exc:
-            raise UsageError(f"--ray-address {self.address}: {exc}") from None
 
 
 def _result(ray: Any, ref: Any) -> str:
