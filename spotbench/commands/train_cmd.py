@@ -10,6 +10,7 @@ from typing import Any
 from spotbench.commands.options import positive_int, seed
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, scenario_name
+from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
 
 
@@ -52,6 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="override a Table 1 hyperparameter (recorded in config.json); repeatable",
     )
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
+    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device (recorded in config.json); cuda without a CUDA device is an error")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--force", action="store_true", help="delete an existing run directory and start over")
     p.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run directory")
@@ -60,6 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from spotbench.train.device import resolve_device
     from spotbench.train.runner import train
 
     path = train(
@@ -77,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         force=args.force,
         tensorboard=args.tensorboard,
         threads=args.threads,
+        device=resolve_device(args.device),
         progress=not args.no_progress,
     )
     status = json.loads((path / "status.json").read_text())

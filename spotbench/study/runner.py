@@ -9,17 +9,16 @@ import time
 from pathlib import Path
 
 from spotbench.errors import UsageError
-from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.fileio import write_json
+from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.study.jobs import Job, conditions_for
 from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
 from spotbench.study.spec import StudySpec
 
 
-def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
+def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
     """Open-loop references first (cheap), then the runs, largest cost last-in-first-out free."""
-    cores = os.cpu_count() or 1
-    workers = spec.workers or cores
+    workers = spec.workers or os.cpu_count() or 1
     eval_every = max(1, spec.steps // spec.eval_points)
     jobs = [
         Job("open-loop", sc, 0, open_loop_dir(study_dir, sc), 0, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, 1, conditions_for(sc))
@@ -29,31 +28,41 @@ def plan(spec: StudySpec, study_dir: Path) -> list[Job]:
         for sc in spec.scenarios:
             for algo in spec.algos:
                 jobs.append(
-                    Job(algo, sc, seed, run_dir(study_dir, algo, sc, seed), spec.steps, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, workers, conditions_for(sc), dict(spec.hyperparams.get(algo, {})))
+                    Job(algo, sc, seed, run_dir(study_dir, algo, sc, seed), spec.steps, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, workers, conditions_for(sc), dict(spec.hyperparams.get(algo, {})), device)
                 )
     return jobs
 
 
-def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True) -> Path:
-    """Run (or continue) a study. A study directory keeps its first spec: rerunning it with a
-    different grid or budget is refused rather than mixing results."""
+def local_parallel(spec: StudySpec) -> int:
+    """Jobs the local process pool runs at once: as many runs of `workers` cores as fit here."""
+    cores = os.cpu_count() or 1
+    return max(1, cores // (spec.workers or cores))
+
+
+def check_spec(spec: StudySpec, study_dir: Path) -> bool:
+    """Whether `study_dir` already holds this study; refuses a file, a corrupt timing.json, or a
+    study with a different spec (rerunning with another grid or budget would mix results)."""
     study_dir = Path(study_dir)
     if study_dir.exists() and not study_dir.is_dir():
         raise UsageError(f"{study_dir} is a file, not a study directory")
     wall_times(study_dir)  # a corrupt timing.json stops the study now, not after its last job
-    record = spec.as_dict()
-    spec_path = study_dir / SPEC_FILE
-    if spec_path.is_file():
-        record, previous = json.loads(json.dumps(record)), json.loads(json.dumps(load_spec(study_dir).as_dict()))
-        if record != previous:
-            changed = sorted(k for k in record if record[k] != previous[k])
-            raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
-    else:
-        write_json(spec_path, record)
-    jobs = plan(spec, study_dir)
+    if not (study_dir / SPEC_FILE).is_file():
+        return False
+    record, previous = json.loads(json.dumps(spec.as_dict())), json.loads(json.dumps(load_spec(study_dir).as_dict()))
+    if record != previous:
+        changed = sorted(k for k in record if record[k] != previous.get(k))
+        raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
+    return True
+
+
+def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True, device: str = "cpu") -> Path:
+    """Run (or continue) a study, every run on `device`. A study directory keeps its first spec."""
+    study_dir = Path(study_dir)
+    if not check_spec(spec, study_dir):
+        write_json(study_dir / SPEC_FILE, spec.as_dict())
+    jobs = plan(spec, study_dir, device)
     cores = os.cpu_count() or 1
-    workers = spec.workers or cores
-    executor = executor or LocalExecutor(max(1, cores // workers))
+    executor = executor or LocalExecutor(local_parallel(spec))
     bar = None
     if progress:
         from tqdm import tqdm

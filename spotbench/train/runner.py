@@ -92,7 +92,7 @@ def versions() -> dict[str, str]:
 
 
 def _sb3_common(spec: "TrainSpec", tensorboard: Path | None) -> dict[str, Any]:
-    return {"seed": spec.seed, "device": "cpu", "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
+    return {"seed": spec.seed, "device": spec.device, "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
 
 
 def _build_ars(p: ARSParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
@@ -175,7 +175,7 @@ def _load(spec: "TrainSpec", run: RunDir, config: EnvConfig, tensorboard: Path |
     else:
         env = _vec_env(config, n_envs)
     try:
-        model = cls.load(ckpt / MODEL_FILE, env=env, device="cpu", tensorboard_log=str(tensorboard) if tensorboard else None)
+        model = cls.load(ckpt / MODEL_FILE, env=env, device=spec.device, tensorboard_log=str(tensorboard) if tensorboard else None)
         if algo == "sac" and (ckpt / "replay_buffer.pkl").is_file():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     except (ValueError, OSError, EOFError, KeyError) as exc:
@@ -287,6 +287,8 @@ class TrainSpec:
     eval_every: int
     eval_episodes: int
     threads: int = 1
+    device: str = "cpu"
+    """torch device of the networks (resolved: cpu or cuda; spotbench.train.device)."""
 
     @classmethod
     def create(
@@ -303,6 +305,7 @@ class TrainSpec:
         hyperparams: dict[str, Any] | None = None,
         env_overrides: dict[str, Any] | None = None,
         threads: int = 1,
+        device: str = "cpu",
     ) -> TrainSpec:
         """Validate every argument (UsageError naming the bad one) before anything is written."""
         if algo not in ALGORITHMS:
@@ -320,7 +323,7 @@ class TrainSpec:
         params = params_for(algo, hyperparams)
         if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
             raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
-        return cls(algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads)
+        return cls(algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads, device)
 
     @property
     def eval_seeds(self) -> list[int]:
@@ -334,6 +337,7 @@ class TrainSpec:
             "seed": self.seed,
             "total_steps": self.total_steps,
             "workers": self.workers,
+            "device": self.device,
             "eval_every": self.eval_every,
             "eval_seeds": self.eval_seeds,
             "hyperparams": asdict(self.params),
@@ -379,13 +383,14 @@ def train(
     force: bool = False,
     tensorboard: bool = False,
     threads: int = 1,
+    device: str = "cpu",
     progress: bool = True,
 ) -> Path:
     """Train `algo` in `scenario_id` ('flat-contact', 'rough-no-contact', ...) for `total_steps`
     environment steps into `out_dir`, or continue it with `resume`. Returns the run directory."""
     spec = TrainSpec.create(
         algo, scenario_id, seed, total_steps, workers=workers, eval_every=eval_every, eval_episodes=eval_episodes,
-        horizon=horizon, hyperparams=hyperparams, env_overrides=env_overrides, threads=threads,
+        horizon=horizon, hyperparams=hyperparams, env_overrides=env_overrides, threads=threads, device=device,
     )
     return run_training(spec, Path(out_dir), resume=resume, force=force, tensorboard=tensorboard, progress=progress)
 
