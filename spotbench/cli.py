@@ -91,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from spotbench.commands import deploy_check, evaluate_cmd, export, study_cmd, train_cmd
+    from spotbench.commands import evaluate_cmd, robot_cmd, study_cmd, train_cmd
 
-    return [train_cmd.register, evaluate_cmd.register, study_cmd.register_study, study_cmd.register_report, export.register, deploy_check.register]
+    return [train_cmd.register, evaluate_cmd.register, study_cmd.register_study, study_cmd.register_report, robot_cmd.register_export, robot_cmd.register_deploy_check]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,6 +6,10 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+from spotbench.envs.config import REWARD_TERMS
+
 
 def _run(*args: str, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "spotbench.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
@@ -17,7 +21,7 @@ def test_walk_json_and_gif(tmp_path):
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)  # stdout is pure JSON
     assert len(result["episodes"]) == 2 and result["falls"] == 0 and result["mean_distance"] > 0.1
-    assert set(result["reward_terms"]) == {"forward", "posture", "smoothness", "energy", "slip", "fall"}
+    assert set(result["reward_terms"]) == set(REWARD_TERMS)
     assert gif.stat().st_size > 50_000 and gif.read_bytes()[:3] == b"GIF"
 
 
@@ -32,8 +36,9 @@ def test_bench_json_reports_env_and_physics_rates():
     rows = json.loads(out.stdout)
     assert [r["terrain"] for r in rows] == ["flat", "rough"]
     for r in rows:
-        assert r["env_steps_per_s"] > 0 and r["physics_limit_steps_per_s"] == r["physics_steps_per_s"] / r["substeps"]
-        assert 0 < r["ratio"] < 2
+        assert r["env_steps_per_s"] > 0 and 0.0 < r["physics_share"] < 1.0
+        assert r["real_time_factor"] == pytest.approx(r["env_steps_per_s"] * 0.02)
+        assert r["physics_limit_steps_per_s"] > r["env_steps_per_s"]
 
 
 def test_bad_flags_and_values_are_one_line_errors(tmp_path):

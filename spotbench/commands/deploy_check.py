@@ -18,7 +18,6 @@ paired difference (or 1e-3 relative where the episodes are identical).
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Any
 
@@ -39,26 +38,6 @@ TARGET_TOLERANCE = 1e-6
 RELATIVE_TOLERANCE = 1e-3
 PART_THRESHOLD = 1e-3
 """Observations further apart than this (any value) mark where two trajectories part."""
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("deploy-check", help="run an exported controller in the simulator, sensors in and joint targets out, beside the original run")
-    p.add_argument("export_dir", type=Path)
-    p.add_argument("--episodes", type=int, default=3)
-    p.add_argument("--run", type=Path, help="the original run directory (default: the one recorded in the export)")
-    p.set_defaults(func=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    r = deploy_check(args.export_dir, args.episodes, args.run)
-    print(f"deploy-check {args.export_dir} against {r['run']} ({r['scenario']}, {len(r['seeds'])} randomized episodes of up to {r['horizon']} steps)")
-    print(f"{'seed':>8} {'return export':>14} {'return run':>11} {'distance export':>16} {'distance run':>13} {'same until step':>16}")
-    for seed, e, o in zip(r["seeds"], r["export"], r["original"]):
-        print(f"{seed:>8} {e['return']:14.4f} {o['return']:11.4f} {e['distance']:16.4f} {o['distance']:13.4f} {'end' if e['parts_at'] is None else e['parts_at']:>16}")
-    print(f"{'mean':>8} {r['return_mean'][0]:14.4f} {r['return_mean'][1]:11.4f} {r['distance_mean'][0]:16.4f} {r['distance_mean'][1]:13.4f}")
-    print(f"per step over {r['steps']} steps: max |action export - action run| = {r['max_action_error']:.2g}, max |joint target - simulator's| = {r['max_target_error']:.2g} rad")
-    print("agree" if r["agree"] else f"DISAGREE: {r['reason']}")
-    return 0 if r["agree"] else 1
 
 
 class _Recorder:

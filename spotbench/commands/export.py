@@ -11,7 +11,6 @@ is written, the numpy policy is run beside SB3's on observations drawn across th
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -37,20 +36,6 @@ from spotbench.train.rundir import read_json
 VERIFY_OBSERVATIONS = 256
 VERIFY_TOLERANCE = 1e-5
 _ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="write a finished run's policy for the robot: arrays and JSON, no pickles (spotbench.deploy)")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="export directory to create")
-    p.add_argument("--force", action="store_true", help="replace an existing export directory")
-    p.set_defaults(func=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    out = export_run(args.run_dir, args.out, force=args.force)
-    print(f"exported {args.run_dir} -> {out}: controller.json, arrays.npz, servos.json (DS3218 default: calibrate it for your robot, see docs/robot.md)")
-    return 0
 
 
 def export_run(run_dir: Path, out: Path, force: bool = False) -> Path:
