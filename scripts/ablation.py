@@ -28,23 +28,26 @@ from spotbench.train.runner import env_config_for, train
 SCENARIO = "flat-contact"
 TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}
 """The settings as they stood before this ablation (Table 1 plus an initial std of 0.2)."""
+UNFILTERED = GaitConfig(action_filter_hz=0.0)
+"""The paper's environment: actions reach the gait unfiltered."""
 FILTERED = GaitConfig(action_filter_hz=4.0)
+"""The default since this ablation."""
 CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
     "ppo": {
-        "table1": (TABLE1, {}),
-        "obs-norm": ({"initial_action_std": 0.2}, {}),
-        "obs+reward-norm": ({"initial_action_std": 0.2, "normalize_rewards": True}, {}),
-        "low-std": ({"initial_action_std": 0.018, "normalize_rewards": True}, {}),
-        "low-std-no-reward-norm": ({"initial_action_std": 0.018}, {}),
+        "table1": (TABLE1, {"gait": UNFILTERED}),
+        "obs-norm": ({"initial_action_std": 0.2}, {"gait": UNFILTERED}),
+        "obs+reward-norm": ({"initial_action_std": 0.2, "normalize_rewards": True}, {"gait": UNFILTERED}),
+        "low-std": ({"initial_action_std": 0.018, "normalize_rewards": True}, {"gait": UNFILTERED}),
+        "low-std-no-reward-norm": ({"initial_action_std": 0.018}, {"gait": UNFILTERED}),
         "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1}, {"gait": FILTERED}),
         "filter-4hz-std-0.1-reward-norm": ({"initial_action_std": 0.1, "normalize_rewards": True}, {"gait": FILTERED}),
     },
     "sac": {
-        "table1": (TABLE1, {}),
-        "obs-norm": ({"initial_action_std": 0.2}, {}),
-        "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {}),
-        "low-std-last-action": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"last_action_observation": True}),
+        "table1": (TABLE1, {"gait": UNFILTERED}),
+        "obs-norm": ({"initial_action_std": 0.2}, {"gait": UNFILTERED}),
+        "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"gait": UNFILTERED}),
+        "low-std-last-action": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"gait": UNFILTERED, "last_action_observation": True}),
         "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
     },
@@ -92,7 +95,8 @@ def main() -> None:
     ]
     for name, r in results.items():
         settings = ", ".join(f"{k}={v}" for k, v in {**r["hyperparams"], **r["env"]}.items()) or "defaults"
-        settings = settings.replace(f"gait={FILTERED}", f"action filter {FILTERED.action_filter_hz:g} Hz")
+        for gait in (FILTERED, UNFILTERED):
+            settings = settings.replace(f"gait={gait}", f"action filter {gait.action_filter_hz:g} Hz")
         lines.append(
             f"| {name} | {settings} | {r['open_loop_return']:.1f} | {r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | "
             f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | {r['mean_abs_action']:.3f} | {r['action_at_bounds']:.1%} | {r['action_change']:.3f} |"
