@@ -19,7 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-SMALL = {"ars": ({"n_delta": 4, "n_top": 2}, 400), "sac": ({"learning_starts": 100, "buffer_size": 1000}, 200), "ppo": ({"rollout_length": 256, "batch_size": 64}, 256)}
+SMALL = {
+    "ars": ({"n_delta": 4, "n_top": 2}, 400),
+    "sac": ({"learning_starts": 100, "buffer_size": 1000}, 200),
+    "ppo": ({"rollout_length": 256, "batch_size": 64}, 256),
+}
 
 
 def _exports(folder: Path) -> list[Path]:
@@ -28,7 +32,19 @@ def _exports(folder: Path) -> list[Path]:
 
     out = []
     for algo, (overrides, steps) in SMALL.items():
-        run = train(algo, "flat-contact", 0, steps, folder / algo, workers=1, eval_every=steps, eval_episodes=1, horizon=50, hyperparams=overrides, progress=False)
+        run = train(
+            algo,
+            "flat-contact",
+            0,
+            steps,
+            folder / algo,
+            workers=1,
+            eval_every=steps,
+            eval_episodes=1,
+            horizon=50,
+            hyperparams=overrides,
+            progress=False,
+        )
         out.append(export_run(run, folder / f"{algo}-export"))
     return out
 
@@ -73,7 +89,9 @@ def main() -> None:
         for export in exports:
             c = Controller.load(export)
             if c.observation_dim != observations[0].size:
-                raise SystemExit(f"{export} reads {c.observation_dim} values; this benchmark walks with {observations[0].size}")
+                raise SystemExit(
+                    f"{export} reads {c.observation_dim} values; this benchmark walks with {observations[0].size}"
+                )
             c.reset()
             step = _time_us(c.step, observations)
             act = _time_us(c.act, observations)

@@ -155,7 +155,11 @@ def matmul_flops_per_s(n: int, threads: int, repeats: int = 400) -> float:
 def cpu_name() -> str:
     """The CPU's model name (Linux), else the architecture."""
     cpuinfo = Path("/proc/cpuinfo")
-    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")] if cpuinfo.is_file() else []
+    names = (
+        [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")]
+        if cpuinfo.is_file()
+        else []
+    )
     return names[0] if names else platform.machine()
 
 
@@ -187,21 +191,45 @@ def main() -> None:
     mm = {t: matmul_flops_per_s(p.net_arch[0], t) for t in (1, 2)}
 
     base = best["baseline"]
-    print(f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):")
-    print(f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}")
+    print(
+        f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):"
+    )
+    print(
+        f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}"
+    )
     for c in CANDIDATES:
-        print(f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x")
+        print(
+            f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x"
+        )
     # Overlap: collection (its warm-up rate, random actions) on one core while the rest of a
     # training step, the update, runs on the other.
     step_s, collect_s = 1 / base, 1 / max(collect)
     update_s = step_s - collect_s
     print(f"updates alone: {alone[1]:.1f}/s (1 thread), {alone[2]:.1f}/s (2 threads)")
-    print(f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: {mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)")
-    print(f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it")
-    print(f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x")
+    print(
+        f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: {mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)"
+    )
+    print(
+        f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it"
+    )
+    print(
+        f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x"
+    )
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"runs": runs, "best": best, "collect_env_steps_per_s": collect, "updates_alone": alone, "update_flops": flops, "matmul_flops_per_s": mm, "steps": args.steps}, f, indent=2)
+            json.dump(
+                {
+                    "runs": runs,
+                    "best": best,
+                    "collect_env_steps_per_s": collect,
+                    "updates_alone": alone,
+                    "update_flops": flops,
+                    "matmul_flops_per_s": mm,
+                    "steps": args.steps,
+                },
+                f,
+                indent=2,
+            )
 
 
 if __name__ == "__main__":

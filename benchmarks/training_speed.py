@@ -32,7 +32,18 @@ from spotbench.train.runner import train
 
 def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path) -> float:
     start = time.perf_counter()
-    train(algo, "flat-contact", 0, steps, folder / algo, workers=workers, eval_every=10**9, eval_episodes=1, hyperparams=overrides, progress=False)
+    train(
+        algo,
+        "flat-contact",
+        0,
+        steps,
+        folder / algo,
+        workers=workers,
+        eval_every=10**9,
+        eval_episodes=1,
+        hyperparams=overrides,
+        progress=False,
+    )
     status = json.loads((folder / algo / "status.json").read_text())
     return status["env_steps"] / (time.perf_counter() - start)
 
@@ -44,8 +55,12 @@ def record(rows: dict[str, tuple[float, int]]) -> None:
         {
             "machine": f"{os.cpu_count()}-core {platform.machine()} ({cpu_name()}), Python {platform.python_version()}, torch {torch.__version__}",
             "source": "benchmarks/training_speed.py --record",
-            "train": {algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()},
-            "eval_env_steps_per_s": {terrain: round(measure(terrain).env_steps_per_s, 1) for terrain in ("flat", "rough")},
+            "train": {
+                algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()
+            },
+            "eval_env_steps_per_s": {
+                terrain: round(measure(terrain).env_steps_per_s, 1) for terrain in ("flat", "rough")
+            },
         },
     )
     print(f"rates written to {RATES_FILE}")
@@ -70,7 +85,9 @@ def main() -> None:
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")
     for algo, (rate, workers) in rows.items():
         print(f"{algo:5} {workers:7d} {rate:12.0f}")
-    print(f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; SAC training runs at {rows['sac'][0] / bound:.0%} of that bound")
+    print(
+        f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; SAC training runs at {rows['sac'][0] / bound:.0%} of that bound"
+    )
     if args.record:
         record(rows)
 

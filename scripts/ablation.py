@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from spotbench.evaluate.paired import open_loop_returns, paired_comparison
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.evaluate.paired import open_loop_returns, paired_comparison
 from spotbench.gait.bezier import GaitConfig
 from spotbench.seeds import HELD_OUT, block
 from spotbench.train.policies import load_policy
@@ -47,7 +47,10 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "table1": (TABLE1, {"gait": UNFILTERED}),
         "obs-norm": ({"initial_action_std": 0.2}, {"gait": UNFILTERED}),
         "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"gait": UNFILTERED}),
-        "low-std-last-action": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"gait": UNFILTERED, "last_action_observation": True}),
+        "low-std-last-action": (
+            {"initial_action_std": 0.02, "target_entropy_per_action": -2.5},
+            {"gait": UNFILTERED, "last_action_observation": True},
+        ),
         "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
     },
@@ -76,13 +79,31 @@ def main() -> None:
         hyper, env_over = CANDIDATES[args.algo][name]
         run_dir = args.out / f"{args.algo}-{name}"
         started = time.time()
-        train(args.algo, SCENARIO, 0, args.steps, run_dir, workers=args.workers, hyperparams=hyper, env_overrides=env_over, eval_every=args.steps // 5, resume=True, progress=False, threads=2 if args.algo == "sac" else 1)
+        train(
+            args.algo,
+            SCENARIO,
+            0,
+            args.steps,
+            run_dir,
+            workers=args.workers,
+            hyperparams=hyper,
+            env_overrides=env_over,
+            eval_every=args.steps // 5,
+            resume=True,
+            progress=False,
+            threads=2 if args.algo == "sac" else 1,
+        )
         env = SpotMicroEnv(config=env_config_for(SCENARIO, **env_over))
         try:
             result = paired_comparison(env, load_policy(run_dir), seeds, open_loop_returns(env, seeds))
         finally:
             env.close()
-        results[name] = {"hyperparams": hyper, "env": {k: (f"{v}" if k == "gait" else v) for k, v in env_over.items()}, "seconds": time.time() - started, **result.as_dict()}
+        results[name] = {
+            "hyperparams": hyper,
+            "env": {k: (f"{v}" if k == "gait" else v) for k, v in env_over.items()},
+            "seconds": time.time() - started,
+            **result.as_dict(),
+        }
         print(json.dumps({name: results[name]}), flush=True)
     command = "python scripts/ablation.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     lines = [

@@ -36,7 +36,11 @@ def main() -> None:
     env = SpotMicroEnv()
     seeds = range(5)
     print(f"{'noise':28} {'return':>8} {'smoothness term':>16}")
-    for label, std, hold in (("none (open-loop gait)", 0.0, 1), ("std 0.2, new every step", 0.2, 1), ("std 0.2, held 10 steps", 0.2, 10)):
+    for label, std, hold in (
+        ("none (open-loop gait)", 0.0, 1),
+        ("std 0.2, new every step", 0.2, 1),
+        ("std 0.2, held 10 steps", 0.2, 10),
+    ):
         rows = np.array([episode_return(env, s, std, hold) for s in seeds])
         print(f"{label:28} {rows[:, 0].mean():8.1f} {rows[:, 1].mean():16.1f}")
     env.close()

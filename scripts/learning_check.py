@@ -48,14 +48,34 @@ def main() -> None:
         algo, scenario_id, budget, episodes = CHECKS[name]
         run_dir = args.out / name
         started = time.time()
-        train(algo, scenario_id, 0, budget, run_dir, workers=args.workers, eval_every=budget // 10, eval_episodes=10, threads=2 if algo == "sac" else 1, resume=True, progress=False)
+        train(
+            algo,
+            scenario_id,
+            0,
+            budget,
+            run_dir,
+            workers=args.workers,
+            eval_every=budget // 10,
+            eval_episodes=10,
+            threads=2 if algo == "sac" else 1,
+            resume=True,
+            progress=False,
+        )
         env = SpotMicroEnv(config=env_config_for(scenario_id))
         try:
             paired = paired_comparison(env, load_policy(run_dir), block(HELD_OUT, episodes))
         finally:
             env.close()
         status = json.loads((run_dir / "status.json").read_text())
-        results[name] = {"algo": algo, "scenario": scenario_id, "budget": budget, "env_steps": status["env_steps"], "train_wall_s": status["wall_s"], "this_call_s": time.time() - started, **paired.as_dict()}
+        results[name] = {
+            "algo": algo,
+            "scenario": scenario_id,
+            "budget": budget,
+            "env_steps": status["env_steps"],
+            "train_wall_s": status["wall_s"],
+            "this_call_s": time.time() - started,
+            **paired.as_dict(),
+        }
         print(json.dumps({name: results[name]}), flush=True)
         args.out.mkdir(parents=True, exist_ok=True)
         results_path.write_text(json.dumps(results, indent=2) + "\n")

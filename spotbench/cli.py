@@ -35,7 +35,14 @@ class _Parser(argparse.ArgumentParser):
 def _walk(args: argparse.Namespace) -> int:
     from spotbench.commands.walk import walk
 
-    result = walk(terrain=args.terrain, seconds=args.seconds, episodes=args.episodes, seed=args.seed, randomize=not args.nominal, gif=args.gif)
+    result = walk(
+        terrain=args.terrain,
+        seconds=args.seconds,
+        episodes=args.episodes,
+        seed=args.seed,
+        randomize=not args.nominal,
+        gif=args.gif,
+    )
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -55,8 +62,12 @@ def _bench(args: argparse.Namespace) -> int:
     else:
         print(f"{'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} {'physics limit':>14}")
         for r in rows:
-            print(f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} {r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}")
-        print("(physics share: wall time inside stepSimulation, timed in the env; limit: env steps/s if Python cost nothing)")
+            print(
+                f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} {r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}"
+            )
+        print(
+            "(physics share: wall time inside stepSimulation, timed in the env; limit: env steps/s if Python cost nothing)"
+        )
     return 0
 
 
@@ -67,7 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    walk = sub.add_parser("walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms")
+    walk = sub.add_parser(
+        "walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms"
+    )
     walk.add_argument("--terrain", choices=TERRAINS, default="flat", help="ground to walk on")
     walk.add_argument("--seconds", type=positive_float, default=10.0, help="episode length (s)")
     walk.add_argument("--episodes", type=positive_int, default=3, help="episodes to run, seeds SEED, SEED+1, ...")
@@ -93,7 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
 def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     from spotbench.commands import evaluate_cmd, robot_cmd, study_cmd, train_cmd
 
-    return [train_cmd.register, evaluate_cmd.register, study_cmd.register_study, study_cmd.register_report, robot_cmd.register_export, robot_cmd.register_deploy_check]
+    return [
+        train_cmd.register,
+        evaluate_cmd.register,
+        study_cmd.register_study,
+        study_cmd.register_report,
+        robot_cmd.register_export,
+        robot_cmd.register_deploy_check,
+    ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

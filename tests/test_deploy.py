@@ -20,8 +20,7 @@ from hypothesis import strategies as st
 from spotbench.cli import main
 from spotbench.commands.deploy_check import deploy_check
 from spotbench.commands.export import export_run
-from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibration
-from spotbench.deploy import pca9685
+from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibration, pca9685
 from spotbench.deploy.bundle import ARRAYS_FILE, CALIBRATION_FILE, SPEC_FILE, sha256
 from spotbench.deploy.calibration import DS3218_US_PER_RAD, JOINT_NAMES
 from spotbench.deploy.controller import gait_config
@@ -34,7 +33,10 @@ from spotbench.train.runner import env_config_for, train
 SCENARIO, HORIZON = "flat-contact", 50
 SMALL = {
     "ars": ({"n_delta": 4, "n_top": 2}, 800),
-    "sac": ({"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 100_000, "normalize_observations": False}, 400),
+    "sac": (
+        {"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 100_000, "normalize_observations": False},
+        400,
+    ),
     "ppo": ({"rollout_length": 512, "batch_size": 128}, 1024),
 }
 ALGOS = tuple(SMALL)
@@ -45,7 +47,19 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("runs")
     out = {}
     for algo, (overrides, steps) in SMALL.items():
-        out[algo] = train(algo, SCENARIO, 0, steps, root / algo, workers=1, eval_every=steps, eval_episodes=1, horizon=HORIZON, hyperparams=overrides, progress=False)
+        out[algo] = train(
+            algo,
+            SCENARIO,
+            0,
+            steps,
+            root / algo,
+            workers=1,
+            eval_every=steps,
+            eval_episodes=1,
+            horizon=HORIZON,
+            hyperparams=overrides,
+            progress=False,
+        )
     # A policy without an observation filter (SAC here), and the same one given ARS's filter.
     shutil.copytree(out["sac"], root / "sac-normalized")
     shutil.copy(out["ars"] / NORMALIZER_FILE, root / "sac-normalized" / NORMALIZER_FILE)
@@ -188,7 +202,12 @@ def test_a_pickle_in_the_export_is_refused_and_never_runs(exports, tmp_path, cap
     _rehash(inner)
     calib = _tamper(exports["ars"], tmp_path, "calib")  # the servo calibration replaced by a pickle
     (calib / CALIBRATION_FILE).write_bytes(pickle.dumps(_Payload(marker)))
-    for bad, words in ((raw, "pickled data is refused"), (unhashed, "SHA-256"), (inner, "pickled data is refused"), (calib, "not a JSON file")):
+    for bad, words in (
+        (raw, "pickled data is refused"),
+        (unhashed, "SHA-256"),
+        (inner, "pickled data is refused"),
+        (calib, "not a JSON file"),
+    ):
         with pytest.raises(ExportError) as err:
             Controller.load(bad)
         assert words in str(err.value) and "\n" not in str(err.value)
@@ -220,11 +239,16 @@ def test_default_calibration_is_the_documented_ds3218_one():
     assert all(s.centre_us == 1500 and abs(abs(s.us_per_rad) - DS3218_US_PER_RAD) < 1e-3 for s in calibration.servos)
     assert all(500 <= s.min_us < s.max_us <= 2500 for s in calibration.servos)
     limits = calibration.pulse_widths(spec.JOINT_LIMITS_LOWER), calibration.pulse_widths(spec.JOINT_LIMITS_UPPER)
-    assert np.allclose(np.minimum(*limits), calibration.min_us, atol=0.1) and np.allclose(np.maximum(*limits), calibration.max_us, atol=0.1)
+    assert np.allclose(np.minimum(*limits), calibration.min_us, atol=0.1) and np.allclose(
+        np.maximum(*limits), calibration.max_us, atol=0.1
+    )
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=12, max_size=12), st.floats(-3000, 3000).filter(lambda g: abs(g) > 1))
+@given(
+    st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=12, max_size=12),
+    st.floats(-3000, 3000).filter(lambda g: abs(g) > 1),
+)
 def test_pulse_widths_never_leave_the_limits(q, gain):
     base = Calibration.ds3218().as_dict()
     for i, servo in enumerate(base["servos"]):
@@ -276,7 +300,13 @@ def test_pca9685_register_bytes_follow_the_datasheet():
     chip.start()
     # MODE1 SLEEP (0x10) set before PRE_SCALE (0xFE) is written, which only works asleep; then awake
     # with auto-increment (0x20), and after the oscillator's 500 us, RESTART (0x80)
-    assert bus.writes == [(0x40, 0x00, [0x11]), (0x40, 0xFE, [0x79]), (0x40, 0x01, [0x04]), (0x40, 0x00, [0x21]), (0x40, 0x00, [0xA1])]
+    assert bus.writes == [
+        (0x40, 0x00, [0x11]),
+        (0x40, 0xFE, [0x79]),
+        (0x40, 0x01, [0x04]),
+        (0x40, 0x00, [0x21]),
+        (0x40, 0x00, [0xA1]),
+    ]
     bus.writes.clear()
     calibration = Calibration.ds3218()
     centres = np.array([s.centre_rad for s in calibration.servos])
@@ -289,7 +319,9 @@ def test_pca9685_register_bytes_follow_the_datasheet():
 
 def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
     def cli(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "spotbench.cli", *args], capture_output=True, text=True, timeout=300)
+        return subprocess.run(
+            [sys.executable, "-m", "spotbench.cli", *args], capture_output=True, text=True, timeout=300
+        )
 
     out = tmp_path / "robot"
     done = cli("export", str(runs["ppo"]), "--out", str(out))
@@ -298,7 +330,11 @@ def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
     check = cli("deploy-check", str(out), "--episodes", "2")
     assert check.returncode == 0 and check.stdout.strip().endswith("agree"), check.stdout + check.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    for args in (["export", str(runs["ppo"]), "--out", str(out)], ["export", str(tmp_path), "--out", str(tmp_path / "x")], ["deploy-check", str(out), "--episodes", "0"]):
+    for args in (
+        ["export", str(runs["ppo"]), "--out", str(out)],
+        ["export", str(tmp_path), "--out", str(tmp_path / "x")],
+        ["deploy-check", str(out), "--episodes", "0"],
+    ):
         capsys.readouterr()
         assert main(args) == 2, args
         lines = capsys.readouterr().err.strip().splitlines()

@@ -10,8 +10,8 @@ from gymnasium.utils.env_checker import check_env
 
 import spotbench  # noqa: F401  (registers the environment)
 from spotbench.envs.config import scenario
-from spotbench.envs.spot_env import REWARD_TERMS, SpotMicroEnv, observation_dim
 from spotbench.envs.rollout import open_loop_policy, run_episode
+from spotbench.envs.spot_env import SpotMicroEnv, observation_dim
 from spotbench.sim.config import PhysicsConfig
 
 SCENARIOS = [(t, c) for t in ("flat", "rough") for c in (True, False)]
@@ -161,7 +161,9 @@ def test_physics_step_is_converged():
     for dt in (PhysicsConfig().dt, PhysicsConfig().dt / 4):
         env = SpotMicroEnv(config=scenario("flat", physics=PhysicsConfig(dt=dt)))
         try:
-            speeds.append(np.mean([run_episode(env, open_loop_policy(), seed=s).mean_forward_velocity for s in range(5)]))
+            speeds.append(
+                np.mean([run_episode(env, open_loop_policy(), seed=s).mean_forward_velocity for s in range(5)])
+            )
         finally:
             env.close()
     assert abs(speeds[0] - speeds[1]) / speeds[1] < 0.05, speeds

@@ -124,7 +124,9 @@ def test_action_filter_is_a_first_order_low_pass_that_resets_to_the_open_loop_ga
     responses = [f(np.ones(ACTION_DIM))[0] for _ in range(10)]
     tau_steps = 1.0 / (2 * np.pi * 4.0) / 0.02  # 40 ms time constant = 2 control steps
     assert responses[0] == pytest.approx(1 - np.exp(-1 / tau_steps))
-    assert responses[1] == pytest.approx(1 - np.exp(-1), abs=0.01) and responses[-1] > 0.99  # 63 % after one time constant
+    assert (
+        responses[1] == pytest.approx(1 - np.exp(-1), abs=0.01) and responses[-1] > 0.99
+    )  # 63 % after one time constant
     f.reset()
     assert np.all(f.state == 0.0)
     assert np.array_equal(ActionFilter(0.0, 0.02, ACTION_DIM)(np.full(ACTION_DIM, 0.3)), np.full(ACTION_DIM, 0.3))

@@ -18,7 +18,16 @@ from spotbench.sim.world import RobotState
 DT = 0.02
 
 
-def _state(x: float = 0.0, height: float = 0.18, roll: float = 0.0, pitch: float = 0.0, speeds: np.ndarray | None = None, slip=(0.0, 0.0, 0.0, 0.0), body_contact: bool = False, angles: np.ndarray | None = None) -> RobotState:
+def _state(
+    x: float = 0.0,
+    height: float = 0.18,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    speeds: np.ndarray | None = None,
+    slip=(0.0, 0.0, 0.0, 0.0),
+    body_contact: bool = False,
+    angles: np.ndarray | None = None,
+) -> RobotState:
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     rotation = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])  # R_y(pitch) R_x(roll)
     return RobotState(
@@ -35,11 +44,18 @@ def _state(x: float = 0.0, height: float = 0.18, roll: float = 0.0, pitch: float
     )
 
 
-def _terms(state: RobotState, previous: RobotState | None = None, action: np.ndarray | None = None, weights: RewardWeights = RewardWeights()) -> dict[str, float]:
+def _terms(
+    state: RobotState,
+    previous: RobotState | None = None,
+    action: np.ndarray | None = None,
+    weights: RewardWeights = RewardWeights(),
+) -> dict[str, float]:
     a = np.zeros(14) if action is None else action
     metrics = step_metrics(state, StepContext(previous or _state(), a, DT, 0.0, 0.0, 0.0))
     metrics["action_change_sq"] = 0.0
-    metrics["terminated"] = float(has_fallen(state, metrics, TerminationConfig()) or joint_limit_violated(state, TerminationConfig()))
+    metrics["terminated"] = float(
+        has_fallen(state, metrics, TerminationConfig()) or joint_limit_violated(state, TerminationConfig())
+    )
     return weights.terms(metrics)
 
 
@@ -75,7 +91,12 @@ def test_energy_charges_squared_actions_and_slip_the_summed_contact_point_speeds
 
 def test_a_fall_or_a_joint_past_its_limit_terminates_with_the_penalty():
     t, w = TerminationConfig(), RewardWeights()
-    for fallen in (_state(height=t.min_height - 0.01), _state(roll=t.max_tilt + 0.05), _state(pitch=-t.max_tilt - 0.05), _state(body_contact=True)):
+    for fallen in (
+        _state(height=t.min_height - 0.01),
+        _state(roll=t.max_tilt + 0.05),
+        _state(pitch=-t.max_tilt - 0.05),
+        _state(body_contact=True),
+    ):
         assert _terms(fallen)["fall"] == -w.fall
     angles = kinematics.stand_angles()
     angles[2] = spec.JOINT_LIMITS_UPPER[2] + t.joint_margin + 0.01

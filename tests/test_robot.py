@@ -24,7 +24,9 @@ def test_mass_budget_is_a_plausible_spotmicro():
     assert 0.4 <= spec.BODY_MASS / spec.TOTAL_MASS <= 0.6
     # 12 servos of 60 g are counted exactly once each.
     servo_count = sum(round(v / spec.SERVO_MASS) for k, v in spec.BODY_MASS_BUDGET.items() if "servo" in k)
-    servo_count += 4 * sum(1 for b in (spec.SHOULDER_MASS_BUDGET, spec.UPPER_LEG_MASS_BUDGET) for k in b if "servo" in k)
+    servo_count += 4 * sum(
+        1 for b in (spec.SHOULDER_MASS_BUDGET, spec.UPPER_LEG_MASS_BUDGET) for k in b if "servo" in k
+    )
     assert servo_count == 12
 
 
@@ -33,9 +35,7 @@ def test_servo_rating_matches_ds3218_datasheet():
     assert abs(spec.SERVO.no_load_speed - 7.48) < 0.01  # 0.14 s / 60 deg
 
 
-joint_angles = st.tuples(
-    *[st.floats(float(lo), float(hi)) for lo, hi in zip(spec.JOINT_LOWER, spec.JOINT_UPPER)]
-)
+joint_angles = st.tuples(*[st.floats(float(lo), float(hi)) for lo, hi in zip(spec.JOINT_LOWER, spec.JOINT_UPPER)])
 
 
 @settings(max_examples=300, deadline=None)

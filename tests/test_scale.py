@@ -44,7 +44,11 @@ def _study(study: Path, address: str | None = None) -> list[str]:
 
 
 def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
-    return {str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(folder.rglob("*")) if p.is_file() and p.name != ".lock"}
+    return {
+        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
 
 
 def _holder_of(lock: Path) -> int | None:
@@ -91,7 +95,9 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
     assert proc.returncode == 0, output
     assert "will be retried" in output, output  # Ray's own retry, not a lucky finish
     runs = sorted(study.glob("runs/*/*/*"))
-    assert [str(r.relative_to(study)) for r in runs] == [f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)]
+    assert [str(r.relative_to(study)) for r in runs] == [
+        f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)
+    ]
     for r in runs:
         assert json.loads((r / "status.json").read_text())["state"] == "finished"
         assert len(list((r / "eval").iterdir())) == 3
@@ -105,7 +111,9 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
     everything = {k: v for k, v in _files(study).items() if k != "timing.json"}
     context = ray.init(num_cpus=2, include_dashboard=False)
     try:
-        rerun = subprocess.run(_study(study, context.address_info["gcs_address"]), capture_output=True, text=True, timeout=300)
+        rerun = subprocess.run(
+            _study(study, context.address_info["gcs_address"]), capture_output=True, text=True, timeout=300
+        )
     finally:
         ray.shutdown()
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
@@ -123,7 +131,25 @@ def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path, capsys):
         assert needle in text
     assert not out.exists()
 
-    assert main(["study", "--preset", "quick", "--out", str(out), "--dry-run", "--algos", "ars", "--sensing", "contact", "--seeds", "1"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--preset",
+                "quick",
+                "--out",
+                str(out),
+                "--dry-run",
+                "--algos",
+                "ars",
+                "--sensing",
+                "contact",
+                "--seeds",
+                "1",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "2 jobs: 1 open-loop reference and 1 training run " in text and "sac" not in text
     assert not out.exists()
@@ -139,12 +165,23 @@ def _closed_port() -> int:
     "args,needle",
     [
         (["study", "--executor", "dask", "--out", "x"], "invalid choice: 'dask'"),
-        (["study", "--executor", "ray", "--ray-address", f"127.0.0.1:{_closed_port()}", "--out", "x"], "cannot reach a Ray cluster"),
+        (
+            ["study", "--executor", "ray", "--ray-address", f"127.0.0.1:{_closed_port()}", "--out", "x"],
+            "cannot reach a Ray cluster",
+        ),
         (["study", "--executor", "ray", "--ray-address", "nowhere", "--out", "x"], "expected auto, HOST:PORT"),
         (["study", "--ray-address", "auto", "--out", "x"], "--ray-address needs --executor ray"),
         (["study", "--device", "tpu", "--out", "x"], "invalid choice: 'tpu'"),
-        pytest.param(["study", "--device", "cuda", "--out", "x"], "no CUDA device", marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present")),
-        pytest.param(["train", "--algo", "sac", "--device", "cuda", "--out", "x"], "no CUDA device", marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present")),
+        pytest.param(
+            ["study", "--device", "cuda", "--out", "x"],
+            "no CUDA device",
+            marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present"),
+        ),
+        pytest.param(
+            ["train", "--algo", "sac", "--device", "cuda", "--out", "x"],
+            "no CUDA device",
+            marks=pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA present"),
+        ),
     ],
 )
 def test_bad_scaling_input_is_a_one_line_error(args, needle, capsys, tmp_path, monkeypatch):
@@ -157,7 +194,33 @@ def test_bad_scaling_input_is_a_one_line_error(args, needle, capsys, tmp_path, m
 
 def test_the_device_is_recorded_in_config_json(tmp_path):
     out = tmp_path / "run"
-    assert main(["train", "--algo", "ars", "--steps", "200", "--horizon", "20", "--set", "n_delta=2", "--set", "n_top=1", "--eval-episodes", "1", "--workers", "1", "--device", "auto", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ars",
+                "--steps",
+                "200",
+                "--horizon",
+                "20",
+                "--set",
+                "n_delta=2",
+                "--set",
+                "n_top=1",
+                "--eval-episodes",
+                "1",
+                "--workers",
+                "1",
+                "--device",
+                "auto",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "config.json").read_text())["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
 
 

@@ -28,7 +28,9 @@ def test_urdf_loads_with_spec_masses_and_inertias(world_factory):
     lower = pb.getDynamicsInfo(robot, world.joint_ids[2], physicsClientId=c)
     assert lower[0] == pytest.approx(spec.LOWER_LEG_MASS)
     # The knee servo's armature sits on the lower leg, about the knee axis (y) and the leg's z.
-    expected = np.array(spec.box_inertia(spec.LOWER_LEG_MASS, spec.LOWER_LEG_SIZE)) + [0.0, 1.0, 1.0] * np.array(spec.SERVO.armature)
+    expected = np.array(spec.box_inertia(spec.LOWER_LEG_MASS, spec.LOWER_LEG_SIZE)) + [0.0, 1.0, 1.0] * np.array(
+        spec.SERVO.armature
+    )
     np.testing.assert_allclose(lower[2], expected, rtol=1e-5)
     total = sum(pb.getDynamicsInfo(robot, link, physicsClientId=c)[0] for link in world.links)
     assert total == pytest.approx(spec.TOTAL_MASS)
@@ -133,7 +135,12 @@ def test_contact_point_of_a_rolling_sphere_does_not_slip():
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.createMultiBody(0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c), physicsClientId=c)
         r = spec.FOOT_RADIUS
-        ball = pb.createMultiBody(0.01, pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=c), basePosition=[0, 0, r], physicsClientId=c)
+        ball = pb.createMultiBody(
+            0.01,
+            pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=c),
+            basePosition=[0, 0, r],
+            physicsClientId=c,
+        )
         for spin, expected in ((0.3 / r, 0.0), (0.0, 0.3)):
             pb.resetBasePositionAndOrientation(ball, [0, 0, r - 1e-4], [0, 0, 0, 1], physicsClientId=c)
             pb.resetBaseVelocity(ball, [0.3, 0, 0], [0, spin, 0], physicsClientId=c)
@@ -205,7 +212,9 @@ def test_randomization_lands_in_pybullet_and_follows_the_seed():
                 assert pb.getDynamicsInfo(robot, link, physicsClientId=c)[1] == pytest.approx(mu)
             assert env.world.servos.voltage == draw["battery_voltage"]
             assert env.world.servos.damping == draw["motor_damping"]
-            assert env.world.servos.joint_damping == pytest.approx(env.world.servos.back_emf_damping + draw["motor_damping"])
+            assert env.world.servos.joint_damping == pytest.approx(
+                env.world.servos.back_emf_damping + draw["motor_damping"]
+            )
             assert env.world.servos.stall_torque == pytest.approx(spec.SERVO.stall_torque_at(draw["battery_voltage"]))
         assert len({d["battery_voltage"] for d in draws}) == 4
         assert len({d["foot_friction"][env.world.foot_links[0]] for d in draws}) == 4

@@ -36,14 +36,26 @@ def test_tiny_study_end_to_end_has_every_figure_and_table(tmp_path):
         for seed in (0, 1):
             run = study / "runs" / algo / "flat-contact" / f"seed{seed}"
             assert json.loads((run / "status.json").read_text())["state"] == "finished"
-            assert {p.name for p in (run / "eval").iterdir()} == {"flat-contact-randomized.json", "flat-contact-nominal.json", "rough-contact-randomized.json"}
+            assert {p.name for p in (run / "eval").iterdir()} == {
+                "flat-contact-randomized.json",
+                "flat-contact-nominal.json",
+                "rough-contact-randomized.json",
+            }
     assert (study / "open-loop" / "flat-contact" / "eval" / "flat-contact-randomized.json").is_file()
     report = write_report(study)
     text = report.read_text()
     for fig in ("fig2_learning_curves.png", "fig3_slip_fall.png", "fig4_energy_smoothness.png", "fig5_terrain.png"):
         assert (report.parent / fig).stat().st_size > 10_000
         assert f"]({fig})" in text
-    for heading in ("Learning curves", "Final performance", "Probability of improvement", "foot slip and falls", "Energy and smoothness", "Terrain and sensing", "claims beside ours"):
+    for heading in (
+        "Learning curves",
+        "Final performance",
+        "Probability of improvement",
+        "foot slip and falls",
+        "Energy and smoothness",
+        "Terrain and sensing",
+        "claims beside ours",
+    ):
         assert heading in text
     assert "800 env steps per run, 2 seeds, scenarios flat-contact" in text
     assert "| ARS |" in text and "| PPO |" in text and "| open-loop gait |" in text

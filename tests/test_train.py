@@ -36,7 +36,19 @@ def _curve(run: Path) -> list[dict[str, float]]:
 @pytest.mark.parametrize("algo", ["ars", "sac", "ppo"])
 def test_each_algorithm_trains_writes_curve_and_model_and_reloads(algo, tmp_path):
     overrides, steps = SMALL[algo]
-    run = train(algo, "flat-no-contact", 0, steps, tmp_path / algo, workers=2, eval_every=steps // 2, eval_episodes=2, horizon=50, hyperparams=overrides, progress=False)
+    run = train(
+        algo,
+        "flat-no-contact",
+        0,
+        steps,
+        tmp_path / algo,
+        workers=2,
+        eval_every=steps // 2,
+        eval_episodes=2,
+        horizon=50,
+        hyperparams=overrides,
+        progress=False,
+    )
     rows = _curve(run)
     status = json.loads((run / "status.json").read_text())
     if algo == "ars":  # whole updates only, never past the budget (one update is at most 400 steps)
@@ -62,7 +74,19 @@ def test_each_algorithm_trains_writes_curve_and_model_and_reloads(algo, tmp_path
 
 
 def test_ars_zero_policy_reproduces_the_open_loop_return(tmp_path):
-    run = train("ars", "flat-contact", 3, 400, tmp_path / "ars", workers=1, eval_every=400, eval_episodes=3, horizon=50, hyperparams={"n_delta": 2, "n_top": 1}, progress=False)
+    run = train(
+        "ars",
+        "flat-contact",
+        3,
+        400,
+        tmp_path / "ars",
+        workers=1,
+        eval_every=400,
+        eval_episodes=3,
+        horizon=50,
+        hyperparams={"n_delta": 2, "n_top": 1},
+        progress=False,
+    )
     first = _curve(run)[0]
     assert first["return_mean"] == first["baseline_return"]
     env = SpotMicroEnv(config=env_config_for("flat-contact", 50))
@@ -76,18 +100,59 @@ def test_ars_zero_policy_reproduces_the_open_loop_return(tmp_path):
 def test_table1_is_the_default():
     ars, sac, ppo = TABLE1["ars"], TABLE1["sac"], TABLE1["ppo"]
     assert (ars.n_delta, ars.n_top, ars.learning_rate, ars.delta_std) == (64, 32, 0.02, 0.02)
-    assert (sac.net_arch, sac.learning_rate, sac.initial_entropy_coefficient, sac.gamma, sac.tau, sac.buffer_size, sac.batch_size, sac.checkpoint_every) == ((256, 256), 3e-4, 0.1, 0.99, 0.01, 1_000_000, 256, 8192)
-    assert (ppo.net_arch, ppo.rollout_length, ppo.n_epochs, ppo.batch_size, ppo.gamma, ppo.gae_lambda, ppo.clip_range, ppo.learning_rate) == ((256, 256), 2048, 10, 256, 0.99, 0.95, 0.2, 3e-4)
+    assert (
+        sac.net_arch,
+        sac.learning_rate,
+        sac.initial_entropy_coefficient,
+        sac.gamma,
+        sac.tau,
+        sac.buffer_size,
+        sac.batch_size,
+        sac.checkpoint_every,
+    ) == ((256, 256), 3e-4, 0.1, 0.99, 0.01, 1_000_000, 256, 8192)
+    assert (
+        ppo.net_arch,
+        ppo.rollout_length,
+        ppo.n_epochs,
+        ppo.batch_size,
+        ppo.gamma,
+        ppo.gae_lambda,
+        ppo.clip_range,
+        ppo.learning_rate,
+    ) == ((256, 256), 2048, 10, 256, 0.99, 0.95, 0.2, 3e-4)
     assert params_for("ppo", {"n_epochs": 3}).n_epochs == 3
 
 
 def _cli(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "spotbench.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "spotbench.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def test_resume_after_a_real_kill_continues_the_step_count(tmp_path):
     out = tmp_path / "ppo"
-    args = ["train", "--algo", "ppo", "--steps", "6144", "--out", str(out), "--workers", "1", "--eval-every", "1024", "--eval-episodes", "1", "--horizon", "40", "--set", "rollout_length=512", "--set", "batch_size=128", "--no-progress"]
+    args = [
+        "train",
+        "--algo",
+        "ppo",
+        "--steps",
+        "6144",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--eval-every",
+        "1024",
+        "--eval-episodes",
+        "1",
+        "--horizon",
+        "40",
+        "--set",
+        "rollout_length=512",
+        "--set",
+        "batch_size=128",
+        "--no-progress",
+    ]
     proc = _cli(*args)
     deadline = time.time() + 120
     state = out / "checkpoint" / "state.json"
@@ -116,7 +181,18 @@ def test_bad_input_is_one_line_and_overwrites_nothing(tmp_path, capsys):
     assert main(["train", "--algo", "ars", "--out", str(tmp_path / "x"), "--set", "n_dlta=3"]) == 2
     assert main(["train", "--algo", "ars", "--steps", "1000", "--out", str(tmp_path / "x")]) == 2  # < one update
     assert not (tmp_path / "x").exists()
-    run = train("ppo", "flat-contact", 0, 256, tmp_path / "done", workers=1, eval_episodes=1, horizon=20, hyperparams={"rollout_length": 128, "batch_size": 64}, progress=False)
+    run = train(
+        "ppo",
+        "flat-contact",
+        0,
+        256,
+        tmp_path / "done",
+        workers=1,
+        eval_episodes=1,
+        horizon=20,
+        hyperparams={"rollout_length": 128, "batch_size": 64},
+        progress=False,
+    )
     snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
     capsys.readouterr()
     same = ["--set", "rollout_length=128", "--set", "batch_size=64", "--workers", "1", "--eval-episodes", "1"]
@@ -130,12 +206,28 @@ def test_resume_refuses_a_run_of_another_spec_before_touching_it(tmp_path, capsy
     """A finished ARS run is not a finished SAC run: --resume with another algorithm, seed or
     budget is refused with one line, and nothing in the directory changes."""
     overrides, steps = SMALL["ars"]
-    run = train("ars", "flat-contact", 0, steps, tmp_path / "ars", workers=1, eval_episodes=1, horizon=50, hyperparams=overrides, progress=False)
+    run = train(
+        "ars",
+        "flat-contact",
+        0,
+        steps,
+        tmp_path / "ars",
+        workers=1,
+        eval_episodes=1,
+        horizon=50,
+        hyperparams=overrides,
+        progress=False,
+    )
     snapshot = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
     capsys.readouterr()
     base = ["train", "--out", str(run), "--horizon", "50", "--eval-episodes", "1", "--resume", "--no-progress"]
     ars = ["--algo", "ars", "--set", "n_delta=4", "--set", "n_top=2", "--steps", str(steps)]
-    for changed in (["--algo", "sac", "--steps", str(steps)], [*ars, "--seed", "7"], [*ars[:-1], str(2 * steps)], [*ars, "--terrain", "rough"]):
+    for changed in (
+        ["--algo", "sac", "--steps", str(steps)],
+        [*ars, "--seed", "7"],
+        [*ars[:-1], str(2 * steps)],
+        [*ars, "--terrain", "rough"],
+    ):
         assert main([*base, *changed]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "different" in err[0], err

@@ -69,7 +69,9 @@ class _SimulatedRobot:
         """The targets the servos got in the last step (the servo delay is shorter than a
         control period, so they have arrived) against the controller's."""
         if self.expected is not None:
-            self.max_target_error = max(self.max_target_error, float(np.abs(self.env.world.servos.target - self.expected).max()))
+            self.max_target_error = max(
+                self.max_target_error, float(np.abs(self.env.world.servos.target - self.expected).max())
+            )
             self.steps += 1
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -107,7 +109,9 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
     config = read_json(run_dir / "config.json")
     env_config = env_config_for(config["scenario"], config["env"]["horizon"])
     if env_config.control_dt != controller.control_dt:
-        raise UsageError(f"{run_dir} runs at {env_config.control_dt} s per step, the export at {controller.control_dt}: not the same policy")
+        raise UsageError(
+            f"{run_dir} runs at {env_config.control_dt} s per step, the export at {controller.control_dt}: not the same policy"
+        )
     seeds = block(STUDY, episodes)
     policy = load_policy(run_dir)
     env = SpotMicroEnv(config=env_config)
@@ -121,7 +125,14 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
             robot.check()
             theirs = _Recorder(policy)
             o = run_episode(env, theirs, seed=seed)
-            export_rows.append({"return": e.episode_return, "distance": e.distance, "steps": e.steps, "parts_at": _parts_at(mine.seen, theirs.seen)})
+            export_rows.append(
+                {
+                    "return": e.episode_return,
+                    "distance": e.distance,
+                    "steps": e.steps,
+                    "parts_at": _parts_at(mine.seen, theirs.seen),
+                }
+            )
             original_rows.append({"return": o.episode_return, "distance": o.distance, "steps": o.steps})
     finally:
         env.close()
@@ -144,9 +155,13 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
     if robot.max_action_error > ACTION_TOLERANCE:
         reasons.append(f"actions differ by up to {robot.max_action_error:.2g} (> {ACTION_TOLERANCE})")
     if robot.max_target_error > TARGET_TOLERANCE:
-        reasons.append(f"joint targets differ from the simulator's by up to {robot.max_target_error:.2g} rad (> {TARGET_TOLERANCE})")
+        reasons.append(
+            f"joint targets differ from the simulator's by up to {robot.max_target_error:.2g} rad (> {TARGET_TOLERANCE})"
+        )
     for key in ("return", "distance"):
         if not result[f"{key}_agree"]:
-            reasons.append(f"mean {key} {result[f'{key}_mean'][0]:.4g} against {result[f'{key}_mean'][1]:.4g}, beyond two standard errors of the paired difference")
+            reasons.append(
+                f"mean {key} {result[f'{key}_mean'][0]:.4g} against {result[f'{key}_mean'][1]:.4g}, beyond two standard errors of the paired difference"
+            )
     result["agree"], result["reason"] = not reasons, "; ".join(reasons)
     return result

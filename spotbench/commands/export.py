@@ -55,25 +55,50 @@ def export_run(run_dir: Path, out: Path, force: bool = False) -> Path:
     return export_model(model, normalizer, config["env"], out, source, force)
 
 
-def export_model(model: BaseAlgorithm, normalizer: VecNormalize | None, env: EnvConfig | dict[str, Any], out: Path, source: dict[str, Any], force: bool = False) -> Path:
+def export_model(
+    model: BaseAlgorithm,
+    normalizer: VecNormalize | None,
+    env: EnvConfig | dict[str, Any],
+    out: Path,
+    source: dict[str, Any],
+    force: bool = False,
+) -> Path:
     """Export any ARS, SAC or PPO model trained in the environment `env` (its config or the
     config.json record of it), after checking the numpy policy against SB3's."""
     env = asdict(env) if isinstance(env, EnvConfig) else env
     observation = observation_layout(env)
     if model.observation_space.shape != (len(observation["low"]),) or model.action_space.shape != (ACTION_DIM,):
-        raise UsageError(f"the model reads {model.observation_space.shape} and writes {model.action_space.shape}; the environment has {len(observation['low'])} observation and {ACTION_DIM} action values")
+        raise UsageError(
+            f"the model reads {model.observation_space.shape} and writes {model.action_space.shape}; the environment has {len(observation['low'])} observation and {ACTION_DIM} action values"
+        )
     layers, squash = actor_modules(model)
     arrays: dict[str, np.ndarray] = {}
-    policy: dict[str, Any] = {"layers": [], "squash": squash, "action_low": model.action_space.low.tolist(), "action_high": model.action_space.high.tolist()}
+    policy: dict[str, Any] = {
+        "layers": [],
+        "squash": squash,
+        "action_low": model.action_space.low.tolist(),
+        "action_high": model.action_space.high.tolist(),
+    }
     for i, (weight, bias, activation) in enumerate(layers):
         arrays[f"policy.{i}.weight"] = weight
         if bias is not None:
             arrays[f"policy.{i}.bias"] = bias
-        policy["layers"].append({"weight": f"policy.{i}.weight", "bias": f"policy.{i}.bias" if bias is not None else None, "activation": activation})
+        policy["layers"].append(
+            {
+                "weight": f"policy.{i}.weight",
+                "bias": f"policy.{i}.bias" if bias is not None else None,
+                "activation": activation,
+            }
+        )
     norm = None
     if normalizer is not None and normalizer.norm_obs:
         arrays["normalizer.mean"], arrays["normalizer.var"] = normalizer.obs_rms.mean, normalizer.obs_rms.var
-        norm = {"mean": "normalizer.mean", "var": "normalizer.var", "epsilon": float(normalizer.epsilon), "clip": float(normalizer.clip_obs)}
+        norm = {
+            "mean": "normalizer.mean",
+            "var": "normalizer.var",
+            "epsilon": float(normalizer.epsilon),
+            "clip": float(normalizer.clip_obs),
+        }
     _verify(MlpPolicy.from_spec(policy, norm, arrays), policy_from_model(model, normalizer), observation)
     spec = {
         "spotbench_version": spotbench.__version__,
@@ -104,11 +129,19 @@ def actor_modules(model: BaseAlgorithm) -> tuple[list[tuple[np.ndarray, np.ndarr
     elif isinstance(policy, SACPolicy) and not policy.actor.use_sde:
         extractor, modules, squash = policy.actor.features_extractor, [*policy.actor.latent_pi, policy.actor.mu], True
     elif isinstance(policy, ActorCriticPolicy) and not policy.use_sde:
-        extractor, modules, squash = policy.pi_features_extractor, [*policy.mlp_extractor.policy_net, policy.action_net], policy.squash_output
+        extractor, modules, squash = (
+            policy.pi_features_extractor,
+            [*policy.mlp_extractor.policy_net, policy.action_net],
+            policy.squash_output,
+        )
     else:
-        raise UsageError(f"cannot export a {type(policy).__name__} (gSDE or an unknown policy): ARS LinearPolicy/MlpPolicy, SAC and PPO MlpPolicy are supported")
+        raise UsageError(
+            f"cannot export a {type(policy).__name__} (gSDE or an unknown policy): ARS LinearPolicy/MlpPolicy, SAC and PPO MlpPolicy are supported"
+        )
     if not isinstance(extractor, FlattenExtractor):
-        raise UsageError(f"cannot export a policy with a {type(extractor).__name__} feature extractor (only flat observations)")
+        raise UsageError(
+            f"cannot export a policy with a {type(extractor).__name__} feature extractor (only flat observations)"
+        )
     layers: list[list[Any]] = []
     for module in modules:
         if isinstance(module, nn.Linear):
@@ -117,7 +150,9 @@ def actor_modules(model: BaseAlgorithm) -> tuple[list[tuple[np.ndarray, np.ndarr
         elif type(module) in _ACTIVATIONS and layers and layers[-1][2] == "identity":
             layers[-1][2] = _ACTIVATIONS[type(module)]
         elif not isinstance(module, nn.Identity):
-            raise UsageError(f"cannot export a policy with a {type(module).__name__} layer (dense layers with ReLU or tanh only)")
+            raise UsageError(
+                f"cannot export a policy with a {type(module).__name__} layer (dense layers with ReLU or tanh only)"
+            )
     return [tuple(layer) for layer in layers], "tanh" if squash else "clip"
 
 
@@ -133,19 +168,56 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
             "units": ["rad"] * 2 + ["rad/s"] * 3 + ["m/s^2"] * 3,
             "meaning": "roll and pitch (ZYX Euler angles of the body); body-frame angular rate; body-frame specific force (+9.81 m/s^2 along z at rest)",
         },
-        {"name": "leg_phases", "source": "gait", "values": [f"phase_{leg}" for leg in legs], "units": ["cycle"] * 4, "meaning": "gait phase of each leg in [0, 1); the controller's own gait clock"},
+        {
+            "name": "leg_phases",
+            "source": "gait",
+            "values": [f"phase_{leg}" for leg in legs],
+            "units": ["cycle"] * 4,
+            "meaning": "gait phase of each leg in [0, 1); the controller's own gait clock",
+        },
     ]
     if env["contact_sensing"]:
-        segments.append({"name": "contacts", "source": "sensor", "values": [f"contact_{leg}" for leg in legs], "units": ["0/1"] * 4, "meaning": "foot switch closed (1) or open (0)"})
+        segments.append(
+            {
+                "name": "contacts",
+                "source": "sensor",
+                "values": [f"contact_{leg}" for leg in legs],
+                "units": ["0/1"] * 4,
+                "meaning": "foot switch closed (1) or open (0)",
+            }
+        )
     if env["joint_observations"]:
         joints = robot_parameters()["joint_names"]
-        segments.append({"name": "joint_angles", "source": "sensor", "values": joints, "units": ["rad"] * len(joints), "meaning": "servo position feedback"})
-        segments.append({"name": "joint_speeds", "source": "sensor", "values": joints, "units": ["rad/s"] * len(joints), "meaning": "servo speed feedback"})
+        segments.append(
+            {
+                "name": "joint_angles",
+                "source": "sensor",
+                "values": joints,
+                "units": ["rad"] * len(joints),
+                "meaning": "servo position feedback",
+            }
+        )
+        segments.append(
+            {
+                "name": "joint_speeds",
+                "source": "sensor",
+                "values": joints,
+                "units": ["rad/s"] * len(joints),
+                "meaning": "servo speed feedback",
+            }
+        )
     low, high = observation_bounds(env["contact_sensing"], env["joint_observations"])
     size = sum(len(s["values"]) for s in segments)
     if size != observation_dim(env["contact_sensing"], env["joint_observations"]) or size != low.size:
-        raise UsageError(f"the environment's observation has {low.size} values but the export layout describes {size}: update observation_layout in {__name__}")
-    return {"segments": segments, "low": low.tolist(), "high": high.tolist(), "saturation": "each value is clipped to [low, high], the sensors' full scale"}
+        raise UsageError(
+            f"the environment's observation has {low.size} values but the export layout describes {size}: update observation_layout in {__name__}"
+        )
+    return {
+        "segments": segments,
+        "low": low.tolist(),
+        "high": high.tolist(),
+        "saturation": "each value is clipped to [low, high], the sensors' full scale",
+    }
 
 
 def action_semantics() -> dict[str, Any]:
@@ -175,4 +247,6 @@ def _verify(exported: MlpPolicy, original: Any, observation: dict[str, Any]) -> 
         obs = np.clip(centre + (rng.random(low.size) - 0.5) * span, low, high).astype(np.float32)
         worst = max(worst, float(np.abs(exported(obs) - original(obs)).max()))
     if worst > VERIFY_TOLERANCE:
-        raise UsageError(f"the exported policy differs from the model by {worst:.2g} (> {VERIFY_TOLERANCE}); nothing was written")
+        raise UsageError(
+            f"the exported policy differs from the model by {worst:.2g} (> {VERIFY_TOLERANCE}); nothing was written"
+        )

@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from spotbench.commands.options import positive_int
+from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS
 from spotbench.study.spec import PRESETS
-from spotbench.errors import UsageError
 from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
 
@@ -22,7 +22,10 @@ EXECUTORS = ("local", "ray")
 def register_study(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help="train and evaluate the grid algorithms x terrains x sensing x seeds (resumable)")
     p.add_argument(
-        "--preset", choices=tuple(PRESETS), default="quick", help="quick (under 30 min on 2 cores) or paper (the full grid)"
+        "--preset",
+        choices=tuple(PRESETS),
+        default="quick",
+        help="quick (under 30 min on 2 cores) or paper (the full grid)",
     )
     p.add_argument("--out", type=Path, required=True, help="study directory (rerun with the same one to resume)")
     p.add_argument("--algos", nargs="+", choices=ALGORITHMS, help="algorithms to train (default: the preset's)")
@@ -33,11 +36,35 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         "--steps", type=positive_int, help="env steps per run, the same for every algorithm (default: the preset's)"
     )
     p.add_argument("--workers", type=positive_int, help="environment workers per run (default: the preset's)")
-    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device of every run (recorded in its config.json); cuda without a CUDA device is an error")
-    p.add_argument("--executor", choices=EXECUTORS, default="local", help="local process pool, or Ray tasks (a local Ray instance, or a cluster with --ray-address)")
-    p.add_argument("--ray-address", metavar="ADDRESS", help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT (with --executor ray)")
-    p.add_argument("--dry-run", action="store_true", help="print the jobs, env steps, updates and estimated core-hours and wall time; write nothing")
-    p.add_argument("--cluster-cpus", type=positive_int, nargs="+", metavar="N", help="cluster sizes for the dry run's wall time (default 16 64 256)")
+    p.add_argument(
+        "--device",
+        choices=DEVICES,
+        default="cpu",
+        help="torch device of every run (recorded in its config.json); cuda without a CUDA device is an error",
+    )
+    p.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local process pool, or Ray tasks (a local Ray instance, or a cluster with --ray-address)",
+    )
+    p.add_argument(
+        "--ray-address",
+        metavar="ADDRESS",
+        help="join a running Ray cluster: auto, HOST:PORT or ray://HOST:PORT (with --executor ray)",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the jobs, env steps, updates and estimated core-hours and wall time; write nothing",
+    )
+    p.add_argument(
+        "--cluster-cpus",
+        type=positive_int,
+        nargs="+",
+        metavar="N",
+        help="cluster sizes for the dry run's wall time (default 16 64 256)",
+    )
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_study_cmd)
@@ -57,7 +84,15 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     from spotbench.study.spec import make_spec
     from spotbench.train.device import resolve_device
 
-    spec = make_spec(args.preset, algos=args.algos, terrains=args.terrains, sensing=args.sensing, seeds=args.seeds, steps=args.steps, workers=args.workers)
+    spec = make_spec(
+        args.preset,
+        algos=args.algos,
+        terrains=args.terrains,
+        sensing=args.sensing,
+        seeds=args.seeds,
+        steps=args.steps,
+        workers=args.workers,
+    )
     if args.ray_address is not None and args.executor != "ray":
         raise UsageError("--ray-address needs --executor ray")
     if args.cluster_cpus is not None and (not args.dry_run or min(args.cluster_cpus) < 1):
@@ -88,7 +123,15 @@ def _plan_text(spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list
 
     check_spec(spec, study_dir)
     jobs = plan(spec, study_dir, device)
-    return format_plan(spec, jobs, study_dir, load_rates(), os.cpu_count() or 1, local_parallel(spec), cluster_cpus or DEFAULT_CLUSTER_CPUS)
+    return format_plan(
+        spec,
+        jobs,
+        study_dir,
+        load_rates(),
+        os.cpu_count() or 1,
+        local_parallel(spec),
+        cluster_cpus or DEFAULT_CLUSTER_CPUS,
+    )
 
 
 def run_report_cmd(args: argparse.Namespace) -> int:

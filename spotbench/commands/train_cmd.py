@@ -53,7 +53,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="override a Table 1 hyperparameter (recorded in config.json); repeatable",
     )
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
-    p.add_argument("--device", choices=DEVICES, default="cpu", help="torch device (recorded in config.json); cuda without a CUDA device is an error")
+    p.add_argument(
+        "--device",
+        choices=DEVICES,
+        default="cpu",
+        help="torch device (recorded in config.json); cuda without a CUDA device is an error",
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--force", action="store_true", help="delete an existing run directory and start over")
     p.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run directory")
@@ -84,5 +89,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     status = json.loads((path / "status.json").read_text())
-    print(f"run finished: {path} ({status['env_steps']} env steps, {status['wall_s']:.0f} s); curve: {path / 'learning_curve.csv'}")
+    print(
+        f"run finished: {path} ({status['env_steps']} env steps, {status['wall_s']:.0f} s); curve: {path / 'learning_curve.csv'}"
+    )
     return 0

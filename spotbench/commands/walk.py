@@ -7,15 +7,21 @@ from pathlib import Path
 
 import numpy as np
 
-from spotbench.envs.config import scenario
-from spotbench.envs.config import REWARD_TERMS
+from spotbench.envs.config import REWARD_TERMS, scenario
+from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import atomic_path
-from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
 
 
-def walk(terrain: str = "flat", seconds: float = 10.0, episodes: int = 3, seed: int = 0, randomize: bool = True, gif: Path | None = None) -> dict:
+def walk(
+    terrain: str = "flat",
+    seconds: float = 10.0,
+    episodes: int = 3,
+    seed: int = 0,
+    randomize: bool = True,
+    gif: Path | None = None,
+) -> dict:
     """Run the zero-action gait for `episodes` episodes of `seconds` and return per-episode and
     mean figures. With `gif`, the first episode is rendered to an animated GIF."""
     if gif is not None and gif.suffix.lower() != ".gif":
@@ -35,7 +41,14 @@ def walk(terrain: str = "flat", seconds: float = 10.0, episodes: int = 3, seed: 
     finally:
         env.close()
     per_episode = [
-        {"seed": seed + i, "distance": m.distance, "mean_forward_velocity": m.mean_forward_velocity, "fell": m.fall, "return": m.episode_return, "reward_terms": m.reward_terms}
+        {
+            "seed": seed + i,
+            "distance": m.distance,
+            "mean_forward_velocity": m.mean_forward_velocity,
+            "fell": m.fall,
+            "return": m.episode_return,
+            "reward_terms": m.reward_terms,
+        }
         for i, m in enumerate(rows)
     ]
     summary = summarize(rows)
@@ -60,11 +73,20 @@ def _write_gif(path: Path, frames: list[np.ndarray], fps: int) -> None:
 
 
 def print_walk(result: dict) -> None:
-    print(f"open-loop trot on {result['terrain']} terrain, {result['seconds']:g} s episodes, randomization {'on' if result['randomize'] else 'off'}")
-    print(f"{'seed':>5} {'distance m':>11} {'speed m/s':>10} {'fell':>5} {'return':>8}  " + " ".join(f"{k:>10}" for k in REWARD_TERMS))
+    print(
+        f"open-loop trot on {result['terrain']} terrain, {result['seconds']:g} s episodes, randomization {'on' if result['randomize'] else 'off'}"
+    )
+    print(
+        f"{'seed':>5} {'distance m':>11} {'speed m/s':>10} {'fell':>5} {'return':>8}  "
+        + " ".join(f"{k:>10}" for k in REWARD_TERMS)
+    )
     for e in result["episodes"]:
         terms = " ".join(f"{e['reward_terms'][k]:10.2f}" for k in REWARD_TERMS)
-        print(f"{e['seed']:5d} {e['distance']:11.2f} {e['mean_forward_velocity']:10.3f} {str(e['fell']):>5} {e['return']:8.1f}  {terms}")
-    print(f"mean distance {result['mean_distance']:.2f} m, mean speed {result['mean_forward_velocity']:.3f} m/s, falls {result['falls']}/{len(result['episodes'])}")
+        print(
+            f"{e['seed']:5d} {e['distance']:11.2f} {e['mean_forward_velocity']:10.3f} {str(e['fell']):>5} {e['return']:8.1f}  {terms}"
+        )
+    print(
+        f"mean distance {result['mean_distance']:.2f} m, mean speed {result['mean_forward_velocity']:.3f} m/s, falls {result['falls']}/{len(result['episodes'])}"
+    )
     if result["gif"]:
         print(f"animation: {result['gif']}")

@@ -41,7 +41,9 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def write_export(out: Path, spec: dict[str, Any], arrays: dict[str, np.ndarray], calibration: dict[str, Any], force: bool = False) -> Path:
+def write_export(
+    out: Path, spec: dict[str, Any], arrays: dict[str, np.ndarray], calibration: dict[str, Any], force: bool = False
+) -> Path:
     """Write an export directory in full under a temporary name, then rename it into place, so
     that `out` is either absent, the old export, or the complete new one."""
     out = Path(out)
@@ -52,8 +54,17 @@ def write_export(out: Path, spec: dict[str, Any], arrays: dict[str, np.ndarray],
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    np.savez(tmp / ARRAYS_FILE, allow_pickle=False, **{k: np.ascontiguousarray(v, dtype=np.float64) for k, v in arrays.items()})
-    spec = {"format": FORMAT, "format_version": FORMAT_VERSION, **spec, "arrays": {"file": ARRAYS_FILE, "sha256": sha256(tmp / ARRAYS_FILE)}}
+    np.savez(
+        tmp / ARRAYS_FILE,
+        allow_pickle=False,
+        **{k: np.ascontiguousarray(v, dtype=np.float64) for k, v in arrays.items()},
+    )
+    spec = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        **spec,
+        "arrays": {"file": ARRAYS_FILE, "sha256": sha256(tmp / ARRAYS_FILE)},
+    }
     (tmp / SPEC_FILE).write_text(json.dumps(spec, indent=2) + "\n")
     (tmp / CALIBRATION_FILE).write_text(json.dumps(calibration, indent=2) + "\n")
     old = out.with_name(f".{out.name}.{os.getpid()}.old")
@@ -84,12 +95,16 @@ def read_export(directory: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]
     if not isinstance(spec, dict) or spec.get("format") != FORMAT:
         raise ExportError(f"{directory / SPEC_FILE} is not a spotbench controller file (format {FORMAT!r} expected)")
     if spec.get("format_version") != FORMAT_VERSION:
-        raise ExportError(f"{directory / SPEC_FILE} has format version {spec.get('format_version')!r}; this spotbench reads version {FORMAT_VERSION}")
+        raise ExportError(
+            f"{directory / SPEC_FILE} has format version {spec.get('format_version')!r}; this spotbench reads version {FORMAT_VERSION}"
+        )
     path = directory / str(spec["arrays"]["file"])
     if not path.is_file():
         raise ExportError(f"missing file {path}")
     if sha256(path) != spec["arrays"]["sha256"]:
-        raise ExportError(f"{path} does not match the SHA-256 in {SPEC_FILE}: refusing an array file that was replaced or edited")
+        raise ExportError(
+            f"{path} does not match the SHA-256 in {SPEC_FILE}: refusing an array file that was replaced or edited"
+        )
     return spec, load_arrays(path)
 
 

@@ -66,7 +66,9 @@ class Calibration:
     def __init__(self, servos: list[ServoCalibration], source: str = "") -> None:
         names = tuple(s.name for s in servos)
         if names != JOINT_NAMES:
-            raise ExportError(f"{source or 'calibration'}: expected the joints {', '.join(JOINT_NAMES)} in that order, got {', '.join(names)}")
+            raise ExportError(
+                f"{source or 'calibration'}: expected the joints {', '.join(JOINT_NAMES)} in that order, got {', '.join(names)}"
+            )
         for servo in servos:
             servo.check()
         channels = [s.channel for s in servos]
@@ -95,7 +97,7 @@ class Calibration:
         return {"servos": [asdict(s) for s in self.servos]}
 
     @classmethod
-    def load(cls, path: Path) -> "Calibration":
+    def load(cls, path: Path) -> Calibration:
         data = read_json(path)
         known = {f.name for f in fields(ServoCalibration)}
         try:
@@ -104,14 +106,16 @@ class Calibration:
             for entry in entries:
                 missing, unknown = known - set(entry), set(entry) - known
                 if missing or unknown:
-                    raise ExportError(f"{path}: servo {entry.get('name', '?')} lacks {sorted(missing)} / has unknown {sorted(unknown)}")
+                    raise ExportError(
+                        f"{path}: servo {entry.get('name', '?')} lacks {sorted(missing)} / has unknown {sorted(unknown)}"
+                    )
                 servos.append(ServoCalibration(**entry))
         except (KeyError, TypeError, AttributeError):
-            raise ExportError(f"{path}: expected {{\"servos\": [12 objects with {', '.join(sorted(known))}]}}") from None
+            raise ExportError(f'{path}: expected {{"servos": [12 objects with {", ".join(sorted(known))}]}}') from None
         return cls(servos, source=str(path))
 
     @classmethod
-    def ds3218(cls) -> "Calibration":
+    def ds3218(cls) -> Calibration:
         """The documented default (module docstring)."""
         servos = []
         for i, name in enumerate(JOINT_NAMES):
@@ -120,5 +124,7 @@ class Calibration:
             gain = round(DS3218_US_PER_RAD * spec.leg_side(i // spec.JOINTS_PER_LEG), 3)
             ends = sorted(DS3218_CENTRE_US + gain * (q - centre) for q in (lower, upper))
             lo, hi = max(ends[0], DS3218_RANGE_US[0]), min(ends[1], DS3218_RANGE_US[1])
-            servos.append(ServoCalibration(name, i, DS3218_CENTRE_US, round(centre, 6), gain, round(lo, 1), round(hi, 1)))
+            servos.append(
+                ServoCalibration(name, i, DS3218_CENTRE_US, round(centre, 6), gain, round(lo, 1), round(hi, 1))
+            )
         return cls(servos, source="DS3218 default")

@@ -51,7 +51,9 @@ def gait_config(values: dict[str, Any]) -> GaitConfig:
     known = {f.name for f in fields(GaitConfig)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ExportError(f"{SPEC_FILE}: gait parameters {unknown} are unknown to this spotbench; export and robot need the same version")
+        raise ExportError(
+            f"{SPEC_FILE}: gait parameters {unknown} are unknown to this spotbench; export and robot need the same version"
+        )
     try:
         return GaitConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     except (TypeError, ValueError) as exc:
@@ -62,7 +64,9 @@ def _check_robot(exported: dict[str, Any]) -> None:
     """Refuse an export made for other geometry or limits (JSON round-trips floats exactly)."""
     for key, value in robot_parameters().items():
         if exported.get(key) != value:
-            raise ExportError(f"{SPEC_FILE}: exported for {key}={exported.get(key)}, but this spotbench.robot has {value}: the policy was trained for another robot")
+            raise ExportError(
+                f"{SPEC_FILE}: exported for {key}={exported.get(key)}, but this spotbench.robot has {value}: the policy was trained for another robot"
+            )
 
 
 class Controller:
@@ -85,11 +89,17 @@ class Controller:
         self.observation_dim = sum(size for _, size, _ in self._segments)
         own = {name for name, _, source in self._segments if source == "gait"}
         if own - set(self._gait_values()):
-            raise ExportError(f"{SPEC_FILE}: observation values {sorted(own - set(self._gait_values()))} would come from the controller, which cannot make them")
+            raise ExportError(
+                f"{SPEC_FILE}: observation values {sorted(own - set(self._gait_values()))} would come from the controller, which cannot make them"
+            )
         if not (self.observation_dim == policy.observation_dim == self._low.size == self._high.size):
-            raise ExportError(f"{SPEC_FILE}: the observation layout has {self.observation_dim} values, the policy reads {policy.observation_dim}")
+            raise ExportError(
+                f"{SPEC_FILE}: the observation layout has {self.observation_dim} values, the policy reads {policy.observation_dim}"
+            )
         if action_dim != ACTION_DIM or policy.low.size != ACTION_DIM:
-            raise ExportError(f"{SPEC_FILE}: the policy gives {policy.low.size} action values, the gait takes {ACTION_DIM}")
+            raise ExportError(
+                f"{SPEC_FILE}: the policy gives {policy.low.size} action values, the gait takes {ACTION_DIM}"
+            )
         self.policy = policy
         self.calibration = calibration
         self._lower = np.array(spec["robot"]["joint_lower"])
@@ -97,7 +107,7 @@ class Controller:
         self.last_action = np.zeros(ACTION_DIM)
 
     @classmethod
-    def load(cls, directory: Path | str, calibration: Path | str | None = None) -> "Controller":
+    def load(cls, directory: Path | str, calibration: Path | str | None = None) -> Controller:
         """An export directory; the calibration defaults to its servos.json."""
         directory = Path(directory)
         spec, arrays = read_export(directory)

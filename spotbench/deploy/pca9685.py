@@ -71,7 +71,12 @@ def setup_writes(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> l
     to be separated by the oscillator's start-up time: sleep, set PRE_SCALE, totem-pole outputs,
     wake with auto-increment; then, 500 µs later, restart the PWM channels."""
     return [
-        [(MODE1, SLEEP | ALLCALL), (PRE_SCALE, prescale(frequency_hz, oscillator_hz)), (MODE2, OUTDRV), (MODE1, AI | ALLCALL)],
+        [
+            (MODE1, SLEEP | ALLCALL),
+            (PRE_SCALE, prescale(frequency_hz, oscillator_hz)),
+            (MODE2, OUTDRV),
+            (MODE1, AI | ALLCALL),
+        ],
         [(MODE1, RESTART | AI | ALLCALL)],
     ]
 
@@ -79,13 +84,19 @@ def setup_writes(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> l
 class Pca9685:
     """A PCA9685 on an I2C bus, sending servo pulse widths every control period."""
 
-    def __init__(self, bus: I2CBus, address: int = DEFAULT_ADDRESS, frequency_hz: float = 50.0, oscillator_hz: float = OSCILLATOR_HZ) -> None:
+    def __init__(
+        self,
+        bus: I2CBus,
+        address: int = DEFAULT_ADDRESS,
+        frequency_hz: float = 50.0,
+        oscillator_hz: float = OSCILLATOR_HZ,
+    ) -> None:
         self.bus, self.address = bus, address
         self.frequency_hz, self.oscillator_hz = frequency_hz, oscillator_hz
         self.prescale = prescale(frequency_hz, oscillator_hz)
 
     @classmethod
-    def open(cls, bus_number: int = 1, address: int = DEFAULT_ADDRESS, frequency_hz: float = 50.0) -> "Pca9685":
+    def open(cls, bus_number: int = 1, address: int = DEFAULT_ADDRESS, frequency_hz: float = 50.0) -> Pca9685:
         """The chip on /dev/i2c-<bus_number> (1 on a Raspberry Pi), set up and running."""
         try:
             from smbus2 import SMBus

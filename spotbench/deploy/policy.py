@@ -51,7 +51,9 @@ class Layer:
 class MlpPolicy:
     """Observation -> deterministic action, in float64."""
 
-    def __init__(self, layers: list[Layer], squash: str, low: np.ndarray, high: np.ndarray, normalizer: Normalizer | None = None) -> None:
+    def __init__(
+        self, layers: list[Layer], squash: str, low: np.ndarray, high: np.ndarray, normalizer: Normalizer | None = None
+    ) -> None:
         self.layers = layers
         self.squash = squash
         self.low, self.high = low, high
@@ -76,7 +78,9 @@ class MlpPolicy:
         return np.clip(x, self.low, self.high)
 
     @classmethod
-    def from_spec(cls, policy: dict[str, Any], normalizer: dict[str, Any] | None, arrays: dict[str, np.ndarray]) -> "MlpPolicy":
+    def from_spec(
+        cls, policy: dict[str, Any], normalizer: dict[str, Any] | None, arrays: dict[str, np.ndarray]
+    ) -> MlpPolicy:
         """Build from controller.json's "policy" and "normalizer" entries; every shape checked."""
 
         def array(key: str) -> np.ndarray:
@@ -89,10 +93,18 @@ class MlpPolicy:
         for i, entry in enumerate(policy["layers"]):
             weight = array(entry["weight"])
             bias = array(entry["bias"]) if entry.get("bias") is not None else None
-            if weight.ndim != 2 or (width is not None and weight.shape[1] != width) or (bias is not None and bias.shape != weight.shape[:1]):
-                raise ExportError(f"policy layer {i}: weight {weight.shape} and bias {None if bias is None else bias.shape} do not chain")
+            if (
+                weight.ndim != 2
+                or (width is not None and weight.shape[1] != width)
+                or (bias is not None and bias.shape != weight.shape[:1])
+            ):
+                raise ExportError(
+                    f"policy layer {i}: weight {weight.shape} and bias {None if bias is None else bias.shape} do not chain"
+                )
             if entry["activation"] not in ACTIVATIONS:
-                raise ExportError(f"policy layer {i}: unknown activation {entry['activation']!r} (known: {', '.join(ACTIVATIONS)})")
+                raise ExportError(
+                    f"policy layer {i}: unknown activation {entry['activation']!r} (known: {', '.join(ACTIVATIONS)})"
+                )
             layers.append(Layer(weight, bias, entry["activation"]))
             width = weight.shape[0]
         if not layers:
@@ -101,10 +113,19 @@ class MlpPolicy:
             raise ExportError(f"unknown output squashing {policy['squash']!r} (known: {', '.join(SQUASHES)})")
         low, high = np.array(policy["action_low"], dtype=float), np.array(policy["action_high"], dtype=float)
         if low.shape != (width,) or high.shape != (width,):
-            raise ExportError(f"action bounds have {low.shape} and {high.shape} values; the last layer has {width} outputs")
+            raise ExportError(
+                f"action bounds have {low.shape} and {high.shape} values; the last layer has {width} outputs"
+            )
         norm = None
         if normalizer is not None:
-            norm = Normalizer(array(normalizer["mean"]), array(normalizer["var"]), float(normalizer["epsilon"]), float(normalizer["clip"]))
+            norm = Normalizer(
+                array(normalizer["mean"]),
+                array(normalizer["var"]),
+                float(normalizer["epsilon"]),
+                float(normalizer["clip"]),
+            )
             if norm.mean.shape != (layers[0].weight.shape[1],) or norm.var.shape != norm.mean.shape:
-                raise ExportError(f"normalizer statistics {norm.mean.shape}, {norm.var.shape} do not fit the policy's {layers[0].weight.shape[1]} inputs")
+                raise ExportError(
+                    f"normalizer statistics {norm.mean.shape}, {norm.var.shape} do not fit the policy's {layers[0].weight.shape[1]} inputs"
+                )
         return cls(layers, policy["squash"], low, high, norm)

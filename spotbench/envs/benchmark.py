@@ -35,7 +35,11 @@ class Throughput:
         return self.env_steps_per_s / self.physics_share
 
     def as_dict(self) -> dict:
-        return {**asdict(self), "real_time_factor": self.real_time_factor, "physics_limit_steps_per_s": self.physics_limit_steps_per_s}
+        return {
+            **asdict(self),
+            "real_time_factor": self.real_time_factor,
+            "physics_limit_steps_per_s": self.physics_limit_steps_per_s,
+        }
 
 
 def measure(terrain: str, steps: int = 3000, seed: int = 0) -> Throughput:

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from spotbench.gait.bezier import GaitConfig
+from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
-from spotbench.sim.config import PhysicsConfig, TerrainConfig
 
 
 def _term(weight: float, metric: str, sign: float) -> Any:
@@ -53,7 +53,9 @@ class RewardWeights:
 
     def terms(self, metrics: dict[str, float]) -> dict[str, float]:
         """Each term's value for one step's metrics."""
-        return {f.name: f.metadata["sign"] * getattr(self, f.name) * metrics[f.metadata["metric"]] for f in fields(self)}
+        return {
+            f.name: f.metadata["sign"] * getattr(self, f.name) * metrics[f.metadata["metric"]] for f in fields(self)
+        }
 
 
 REWARD_TERMS: tuple[str, ...] = tuple(f.name for f in fields(RewardWeights))
@@ -96,7 +98,9 @@ class EnvConfig:
     def __post_init__(self) -> None:
         ratio = self.control_dt / self.physics.dt
         if self.control_dt <= 0 or abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(f"control_dt={self.control_dt} must be a positive multiple of physics dt={self.physics.dt}")
+            raise ValueError(
+                f"control_dt={self.control_dt} must be a positive multiple of physics dt={self.physics.dt}"
+            )
         if self.horizon < 1:
             raise ValueError(f"horizon must be at least 1 step, got {self.horizon}")
 
@@ -108,4 +112,6 @@ class EnvConfig:
 
 def scenario(terrain: str = "flat", contact_sensing: bool = True, randomize: bool = True, **overrides) -> EnvConfig:
     """One of the paper's scenarios (flat or rough terrain, with or without contact sensing)."""
-    return EnvConfig(terrain=TerrainConfig(kind=terrain), contact_sensing=contact_sensing, randomize=randomize, **overrides)
+    return EnvConfig(
+        terrain=TerrainConfig(kind=terrain), contact_sensing=contact_sensing, randomize=randomize, **overrides
+    )

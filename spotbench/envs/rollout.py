@@ -9,8 +9,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from spotbench.envs.config import REWARD_TERMS
-from spotbench.robot import spec
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.robot import spec
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """Observation -> action; deterministic for evaluation."""
@@ -53,7 +53,9 @@ class EpisodeMetrics:
         return asdict(self)
 
 
-def run_episode(env: SpotMicroEnv, policy: Policy, seed: int | None = None, frames: list | None = None) -> EpisodeMetrics:
+def run_episode(
+    env: SpotMicroEnv, policy: Policy, seed: int | None = None, frames: list | None = None
+) -> EpisodeMetrics:
     """Run one episode to termination or truncation. With `frames`, rendered images are appended
     (env must have render_mode='rgb_array')."""
     obs, _ = env.reset(seed=seed)
@@ -115,6 +117,16 @@ def summarize(episodes: list[EpisodeMetrics]) -> dict[str, float]:
         "return_std": float(returns.std()),
         "fall_rate": float(np.mean([e.fall for e in episodes])),
     }
-    for key in ("mean_forward_velocity", "distance", "energy", "mech_energy", "cost_of_transport", "smoothness", "posture", "slip", "survival_time"):
+    for key in (
+        "mean_forward_velocity",
+        "distance",
+        "energy",
+        "mech_energy",
+        "cost_of_transport",
+        "smoothness",
+        "posture",
+        "slip",
+        "survival_time",
+    ):
         out[key] = float(np.mean([getattr(e, key) for e in episodes]))
     return out

@@ -18,14 +18,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from spotbench.sim.bullet import pb
 
-from spotbench.envs.config import REWARD_TERMS, EnvConfig, RewardWeights, TerminationConfig, scenario
+from spotbench.envs.config import REWARD_TERMS, EnvConfig, TerminationConfig, scenario
 from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
+from spotbench.sim.bullet import pb
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
 from spotbench.sim.world import RobotState, World
 
@@ -48,7 +48,9 @@ ACCEL_FULL_SCALE = 16 * spec.GRAVITY
 JOINT_SPEED_FULL_SCALE = 100.0
 
 
-def observation_bounds(contact_sensing: bool, joint_observations: bool, last_action: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def observation_bounds(
+    contact_sensing: bool, joint_observations: bool, last_action: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-value bounds of the observation: the sensors' full-scale ranges."""
     high = [np.pi, np.pi / 2] + [GYRO_FULL_SCALE] * 3 + [ACCEL_FULL_SCALE] * 3
     low = [-v for v in high] + [0.0] * NUM_LEGS
@@ -109,7 +111,9 @@ def has_fallen(state: RobotState, metrics: dict[str, float], t: TerminationConfi
 def joint_limit_violated(state: RobotState, t: TerminationConfig) -> bool:
     """A joint more than the margin past its limit."""
     q = state.joint_angles
-    return bool(np.any(q < spec.JOINT_LIMITS_LOWER - t.joint_margin) or np.any(q > spec.JOINT_LIMITS_UPPER + t.joint_margin))
+    return bool(
+        np.any(q < spec.JOINT_LIMITS_LOWER - t.joint_margin) or np.any(q > spec.JOINT_LIMITS_UPPER + t.joint_margin)
+    )
 
 
 def _info(terms: dict[str, float], metrics: dict[str, float], fell: bool, joint_violation: bool) -> dict[str, Any]:
@@ -136,7 +140,9 @@ class SpotMicroEnv(gym.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if config is not None and (overrides or (terrain, contact_sensing, randomize) != ("flat", True, True)):
-            raise ValueError("pass either config= or the scenario keywords (terrain, contact_sensing, randomize, ...), not both")
+            raise ValueError(
+                "pass either config= or the scenario keywords (terrain, contact_sensing, randomize, ...), not both"
+            )
         self.config = config if config is not None else scenario(terrain, contact_sensing, randomize, **overrides)
         cfg = self.config
         self.render_mode = render_mode
@@ -153,7 +159,9 @@ class SpotMicroEnv(gym.Env):
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-        self._draw = randomization.nominal_draw(self.world.nominal_masses, self.world.foot_links, spec.NOMINAL_BATTERY_VOLTAGE, NOMINAL_FOOT_FRICTION)
+        self._draw = randomization.nominal_draw(
+            self.world.nominal_masses, self.world.foot_links, spec.NOMINAL_BATTERY_VOLTAGE, NOMINAL_FOOT_FRICTION
+        )
         self._steps = 0
 
     # --- introspection ----------------------------------------------------------------------
@@ -179,7 +187,9 @@ class SpotMicroEnv(gym.Env):
         angles = legs_ik(self.gait.foot_targets(zero))
         options = options or {}
         ground = max(world.terrain.height_at(x, y) for x, y in _STAND_FEET_XY)
-        position = np.asarray(options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float)
+        position = np.asarray(
+            options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float
+        )
         orientation = np.asarray(options.get("orientation", [0.0, 0.0, 0.0, 1.0]), dtype=float)
         world.reset_robot(position, orientation, angles)
         self.imu.reset(rng)
@@ -219,7 +229,13 @@ class SpotMicroEnv(gym.Env):
         reward = float(sum(terms.values()))
         truncated = (not terminated) and self._steps >= cfg.horizon
         lin_acc = (state.linear_velocity - previous.linear_velocity) / self.dt
-        return self._observe(state, lin_acc), reward, terminated, truncated, _info(terms, metrics, fell, joint_violation)
+        return (
+            self._observe(state, lin_acc),
+            reward,
+            terminated,
+            truncated,
+            _info(terms, metrics, fell, joint_violation),
+        )
 
     def _context(self, previous: RobotState, action: np.ndarray, work: float) -> StepContext:
         x, y = float(self._state.position[0]), float(self._state.position[1])

@@ -15,9 +15,9 @@ from pathlib import Path
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
-from spotbench.seeds import STUDY, block
 from spotbench.fileio import read_json, write_json
 from spotbench.scenarios import SENSING, TERRAINS, condition_name, parse_scenario, scenario_name
+from spotbench.seeds import STUDY, block
 from spotbench.train.policies import load_policy
 from spotbench.train.runner import env_config_for
 
@@ -37,7 +37,16 @@ def _check(terrain: str, sensing: str, episodes: int) -> None:
         raise UsageError(f"episodes must be positive, got {episodes}")
 
 
-def run_evaluation(policy: Policy, out_dir: Path, terrain: str, sensing: str, randomize: bool, episodes: int, horizon: int | None = None, label: str = "") -> Path:
+def run_evaluation(
+    policy: Policy,
+    out_dir: Path,
+    terrain: str,
+    sensing: str,
+    randomize: bool,
+    episodes: int,
+    horizon: int | None = None,
+    label: str = "",
+) -> Path:
     """Evaluate `policy` and write its episodes and summary; returns the file written."""
     _check(terrain, sensing, episodes)
     config = env_config_for(scenario_name(terrain, sensing), horizon)
@@ -64,7 +73,9 @@ def run_evaluation(policy: Policy, out_dir: Path, terrain: str, sensing: str, ra
     return path
 
 
-def evaluate_run(run_dir: Path, episodes: int = 10, terrain: str | None = None, sensing: str | None = None, randomize: bool = True) -> Path:
+def evaluate_run(
+    run_dir: Path, episodes: int = 10, terrain: str | None = None, sensing: str | None = None, randomize: bool = True
+) -> Path:
     """Evaluate a finished run's final policy; terrain and sensing default to its own scenario.
     A policy's input size fixes its sensing: evaluating it under the other sensing is refused."""
     run_dir = Path(run_dir)
@@ -80,20 +91,41 @@ def evaluate_run(run_dir: Path, episodes: int = 10, terrain: str | None = None, 
     terrain = terrain or own_terrain
     sensing = sensing or own_sensing
     if sensing != own_sensing:
-        raise UsageError(f"{run_dir} was trained with sensing {own_sensing!r}; its policy cannot read {sensing!r} observations")
+        raise UsageError(
+            f"{run_dir} was trained with sensing {own_sensing!r}; its policy cannot read {sensing!r} observations"
+        )
     _check(terrain, sensing, episodes)
     label = f"{config['algo']} seed {config['seed']}"
     return run_evaluation(load_policy(run_dir), run_dir, terrain, sensing, randomize, episodes, horizon, label=label)
 
 
-def evaluate_open_loop(out_dir: Path, terrain: str, sensing: str, randomize: bool = True, episodes: int = 10, horizon: int | None = None) -> Path:
+def evaluate_open_loop(
+    out_dir: Path, terrain: str, sensing: str, randomize: bool = True, episodes: int = 10, horizon: int | None = None
+) -> Path:
     """The built-in reference policy (zero action), evaluated the same way."""
-    return run_evaluation(open_loop_policy(), out_dir, terrain, sensing, randomize, episodes, horizon, label="open-loop gait")
+    return run_evaluation(
+        open_loop_policy(), out_dir, terrain, sensing, randomize, episodes, horizon, label="open-loop gait"
+    )
 
 
 def print_evaluation(path: Path) -> None:
     data = read_json(path)
     s = data["summary"]
-    print(f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: {s['episodes']} episodes -> {path}")
-    for key in ("return_mean", "return_std", "mean_forward_velocity", "distance", "energy", "mech_energy", "cost_of_transport", "smoothness", "posture", "slip", "fall_rate", "survival_time"):
+    print(
+        f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: {s['episodes']} episodes -> {path}"
+    )
+    for key in (
+        "return_mean",
+        "return_std",
+        "mean_forward_velocity",
+        "distance",
+        "energy",
+        "mech_energy",
+        "cost_of_transport",
+        "smoothness",
+        "posture",
+        "slip",
+        "fall_rate",
+        "survival_time",
+    ):
         print(f"  {key:22} {s[key]:10.4g}")

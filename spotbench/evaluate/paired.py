@@ -43,7 +43,9 @@ def open_loop_returns(env: SpotMicroEnv, seeds: list[int]) -> np.ndarray:
     return np.array([m.episode_return for m in evaluate_policy(env, open_loop_policy(), seeds)])
 
 
-def paired_comparison(env: SpotMicroEnv, policy: Policy, seeds: list[int], baseline: np.ndarray | None = None) -> PairedResult:
+def paired_comparison(
+    env: SpotMicroEnv, policy: Policy, seeds: list[int], baseline: np.ndarray | None = None
+) -> PairedResult:
     """Evaluate `policy` on `seeds` and compare it with the open-loop gait on the same seeds."""
     base = open_loop_returns(env, seeds) if baseline is None else np.asarray(baseline, dtype=float)
     actions: list[np.ndarray] = []

@@ -137,7 +137,9 @@ class BezierGait:
             else:
                 dx, dz = half - stride * (phase - swing_fraction) / (1.0 - swing_fraction), 0.0
             base = 2 + 3 * leg
-            feet.append([neutral[0] + dx + rx * a[base], neutral[1] + ry * a[base + 1], neutral[2] + dz + rz * a[base + 2]])
+            feet.append(
+                [neutral[0] + dx + rx * a[base], neutral[1] + ry * a[base + 1], neutral[2] + dz + rz * a[base + 2]]
+            )
         return np.array(feet)
 
     def advance(self, dt: float, action: np.ndarray) -> None:

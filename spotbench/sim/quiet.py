@@ -28,4 +28,3 @@ def silent_stdout(fd: int = 1) -> Iterator[None]:
         os.dup2(saved, fd)
         os.close(saved)
         os.close(devnull)
-

@@ -50,7 +50,9 @@ class PhysicsDraw:
         }
 
 
-def nominal_draw(nominal_masses: dict[int, float], foot_links: list[int], voltage: float, friction: float) -> PhysicsDraw:
+def nominal_draw(
+    nominal_masses: dict[int, float], foot_links: list[int], voltage: float, friction: float
+) -> PhysicsDraw:
     """The unrandomised robot: nominal masses, a fixed voltage and friction, no damping."""
     return PhysicsDraw(
         link_masses=dict(nominal_masses),
@@ -61,7 +63,9 @@ def nominal_draw(nominal_masses: dict[int, float], foot_links: list[int], voltag
     )
 
 
-def draw(config: RandomizationConfig, rng: np.random.Generator, nominal_masses: dict[int, float], foot_links: list[int]) -> PhysicsDraw:
+def draw(
+    config: RandomizationConfig, rng: np.random.Generator, nominal_masses: dict[int, float], foot_links: list[int]
+) -> PhysicsDraw:
     """Draw one episode's parameters: each link's mass scaled independently (inertia with it)."""
     scales = {link: float(rng.uniform(*config.mass_scale)) for link in nominal_masses}
     return PhysicsDraw(

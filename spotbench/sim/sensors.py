@@ -11,9 +11,8 @@ Levels (per control-rate reading; an MPU-6050 class IMU behind the Pi, switches 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,7 +33,7 @@ class NoiseConfig:
     contact_flip: float = 0.02
 
     @classmethod
-    def ideal(cls) -> "NoiseConfig":
+    def ideal(cls) -> NoiseConfig:
         return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -59,7 +58,13 @@ class Imu:
         self.gyro_bias = rng.normal(0.0, self.noise.gyro_bias, 3) if self.noise.gyro_bias else np.zeros(3)
         self.accel_bias = rng.normal(0.0, self.noise.accel_bias, 3) if self.noise.accel_bias else np.zeros(3)
 
-    def read(self, rotation: np.ndarray, angular_velocity: np.ndarray, linear_acceleration: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def read(
+        self,
+        rotation: np.ndarray,
+        angular_velocity: np.ndarray,
+        linear_acceleration: np.ndarray,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
         """[roll, pitch, gyro x y z (rad/s, body frame), accel x y z (m/s^2, body frame)]."""
         white = rng.standard_normal(8)
         out = np.empty(8)

@@ -8,8 +8,8 @@ The rough ground's shape is created once and its heights replaced in place at ea
 from __future__ import annotations
 
 import numpy as np
-from spotbench.sim.bullet import pb
 
+from spotbench.sim.bullet import pb
 from spotbench.sim.config import TerrainConfig
 
 GROUND_FRICTION = 1.0
@@ -63,7 +63,9 @@ class Terrain:
         # Place the field so that stored heights are world heights and its rear edge is at START_X.
         centre_z = 0.5 * self.config.amplitude
         centre_x = self.START_X + 0.5 * (self._rows - 1) * self.config.cell_size
-        pb.resetBasePositionAndOrientation(self.body, [centre_x, 0.0, centre_z], [0, 0, 0, 1], physicsClientId=self.client)
+        pb.resetBasePositionAndOrientation(
+            self.body, [centre_x, 0.0, centre_z], [0, 0, 0, 1], physicsClientId=self.client
+        )
 
     def regenerate(self, rng: np.random.Generator) -> None:
         """New random heights (rough ground only; a flat ground stays flat)."""

@@ -14,10 +14,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from spotbench.sim.bullet import bullet_client, pb
 
 from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH
+from spotbench.sim.bullet import bullet_client, pb
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.quiet import silent_stdout
 from spotbench.sim.randomization import PhysicsDraw
@@ -53,7 +53,13 @@ class RobotState:
     """A link other than a foot touches the ground (a fall)."""
 
 
-def contact_slip_speed(centre: Sequence[float], velocity: Sequence[float], angular_velocity: Sequence[float], point: Sequence[float], normal: Sequence[float]) -> float:
+def contact_slip_speed(
+    centre: Sequence[float],
+    velocity: Sequence[float],
+    angular_velocity: Sequence[float],
+    point: Sequence[float],
+    normal: Sequence[float],
+) -> float:
     """Tangential speed of a body's material point at `point` (world), for a body whose centre of
     mass at `centre` moves with `velocity` and `angular_velocity`: |v_t| of v + w x r, r = point -
     centre, with the component along the contact normal removed. A rolling foot's contact point
@@ -227,7 +233,12 @@ class World:
         evaluated at the chip updates. Time inside stepSimulation accumulates in physics_time."""
         c, robot, joints, mode = self.client, self.robot, self.joint_ids, pb.TORQUE_CONTROL
         servos = self.servos
-        get_states, set_motors, step, clock = pb.getJointStates, pb.setJointMotorControlArray, pb.stepSimulation, time.perf_counter
+        get_states, set_motors, step, clock = (
+            pb.getJointStates,
+            pb.setJointMotorControlArray,
+            pb.stepSimulation,
+            time.perf_counter,
+        )
         hold = servos.update_steps * self.physics.dt
         energy = physics = 0.0
         drive = servos.drive

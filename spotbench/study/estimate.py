@@ -55,7 +55,11 @@ def updates(algo: str, steps: int, params: ARSParams | SACParams | PPOParams, ho
     if isinstance(params, SACParams):
         return max(0, steps - params.learning_starts) * params.gradient_steps
     if isinstance(params, PPOParams):
-        return math.ceil(steps / params.rollout_length) * params.n_epochs * math.ceil(params.rollout_length / params.batch_size)
+        return (
+            math.ceil(steps / params.rollout_length)
+            * params.n_epochs
+            * math.ceil(params.rollout_length / params.batch_size)
+        )
     return steps // (2 * params.n_delta * horizon)
 
 
@@ -112,7 +116,15 @@ def duration(seconds: float) -> str:
     return f"{seconds:.0f} s"
 
 
-def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Rates, cores: int, slots: int, cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS) -> str:
+def format_plan(
+    spec: StudySpec,
+    jobs: Sequence[Job],
+    study_dir: Path,
+    rates: Rates,
+    cores: int,
+    slots: int,
+    cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS,
+) -> str:
     """The dry-run report, as printed: `cores` and `slots` are this machine's and its local
     executor's jobs at a time."""
     todo = [job for job in jobs if not is_done(job)]
@@ -130,8 +142,13 @@ def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Ra
         groups.setdefault((cost.job.algo, cost.job.scenario), []).append(cost)
     for (algo, scenario), group in groups.items():
         seeds = "" if algo == "open-loop" else f" seeds {','.join(str(c.job.seed) for c in group)}"
-        lines.append(f"{algo + ' ' + scenario + seeds:36} {len(group):4d} {group[0].job.cpus:4d} {duration(max(c.wall_s for c in group)):>10}")
-    lines += ["", f"{'algorithm':10} {'runs':>4} {'train env steps':>16} {'eval env steps':>15} {'updates':>18} {'core-hours':>10}"]
+        lines.append(
+            f"{algo + ' ' + scenario + seeds:36} {len(group):4d} {group[0].job.cpus:4d} {duration(max(c.wall_s for c in group)):>10}"
+        )
+    lines += [
+        "",
+        f"{'algorithm':10} {'runs':>4} {'train env steps':>16} {'eval env steps':>15} {'updates':>18} {'core-hours':>10}",
+    ]
     for algo in (*spec.algos, "open-loop"):
         group = [c for c in costs if c.job.algo == algo]
         if not group:
@@ -140,7 +157,9 @@ def format_plan(spec: StudySpec, jobs: Sequence[Job], study_dir: Path, rates: Ra
         if algo != "open-loop":
             n = sum(updates(algo, c.job.steps, params_for(algo, c.job.hyperparams), c.job.horizon) for c in group)
             count = f">={n:,} policy" if algo == "ars" else f"{n:,} gradient"
-        lines.append(f"{algo:10} {len(group):4d} {sum(c.train_steps for c in group):16,} {sum(c.eval_steps for c in group):15,} {count:>18} {sum(c.core_s for c in group) / 3600:10,.1f}")
+        lines.append(
+            f"{algo:10} {len(group):4d} {sum(c.train_steps for c in group):16,} {sum(c.eval_steps for c in group):15,} {count:>18} {sum(c.core_s for c in group) / 3600:10,.1f}"
+        )
     total = sum(c.core_s for c in costs)
     lines += [
         f"{'total':10} {len(costs):4d} {sum(c.train_steps for c in costs):16,} {sum(c.eval_steps for c in costs):15,} {'':>18} {total / 3600:10,.1f}",

@@ -45,7 +45,9 @@ class LocalExecutor:
             return
         import multiprocessing
 
-        with ProcessPoolExecutor(self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent) as pool:
+        with ProcessPoolExecutor(
+            self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent
+        ) as pool:
             pending = {pool.submit(execute_job, job): job for job in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)

@@ -5,10 +5,11 @@ already on disk is kept. A lock per output folder keeps two processes off the sa
 from __future__ import annotations
 
 import fcntl
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from spotbench.scenarios import evaluation_conditions
 

@@ -51,7 +51,9 @@ def resolve_address(address: str | None) -> str:
     try:
         resolved = canonicalize_bootstrap_address("auto")
     except ConnectionError:
-        raise UsageError(f"{source} {from_env or address}: no running Ray cluster found (start one with `ray start --head`)") from None
+        raise UsageError(
+            f"{source} {from_env or address}: no running Ray cluster found (start one with `ray start --head`)"
+        ) from None
     except ValueError as exc:
         raise UsageError(f"{source}: {exc}") from None
     if resolved is None:  # RAY_ADDRESS=local
@@ -77,7 +79,12 @@ class RayExecutor:
             _check_resources([n["Resources"] for n in ray.nodes() if n["Alive"]], jobs)
             task = ray.remote(execute_job)
             for job in jobs:
-                options = {"num_cpus": job.cpus, "num_gpus": job.gpus, "max_retries": self.max_retries, "name": f"spotbench {job.label}"}
+                options = {
+                    "num_cpus": job.cpus,
+                    "num_gpus": job.gpus,
+                    "max_retries": self.max_retries,
+                    "name": f"spotbench {job.label}",
+                }
                 pending[task.options(**options).remote(job)] = job
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
@@ -89,7 +96,6 @@ class RayExecutor:
                 ray.cancel(ref)
             if started:
                 ray.shutdown()
-
 
 
 def _result(ray: Any, ref: Any) -> str:
@@ -107,6 +113,8 @@ def _check_resources(nodes: list[dict[str, float]], jobs: Sequence[Job]) -> None
     most = max((n.get("CPU", 0.0) for n in nodes), default=0.0)
     need = max(job.cpus for job in jobs)
     if need > most:
-        raise UsageError(f"a run asks for {need} CPUs (--workers {need}) but the largest Ray node has {most:g}: lower --workers")
+        raise UsageError(
+            f"a run asks for {need} CPUs (--workers {need}) but the largest Ray node has {most:g}: lower --workers"
+        )
     if any(job.gpus for job in jobs) and not any(n.get("GPU", 0.0) >= 1 for n in nodes):
         raise UsageError("--device cuda: no node of the Ray cluster has a GPU")

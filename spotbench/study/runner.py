@@ -21,14 +21,40 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
     workers = spec.workers or os.cpu_count() or 1
     eval_every = max(1, spec.steps // spec.eval_points)
     jobs = [
-        Job("open-loop", sc, 0, open_loop_dir(study_dir, sc), 0, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, 1, conditions_for(sc))
+        Job(
+            "open-loop",
+            sc,
+            0,
+            open_loop_dir(study_dir, sc),
+            0,
+            spec.horizon,
+            eval_every,
+            spec.curve_episodes,
+            spec.final_episodes,
+            1,
+            conditions_for(sc),
+        )
         for sc in spec.scenarios
     ]
     for seed in range(spec.seeds):
         for sc in spec.scenarios:
             for algo in spec.algos:
                 jobs.append(
-                    Job(algo, sc, seed, run_dir(study_dir, algo, sc, seed), spec.steps, spec.horizon, eval_every, spec.curve_episodes, spec.final_episodes, workers, conditions_for(sc), dict(spec.hyperparams.get(algo, {})), device)
+                    Job(
+                        algo,
+                        sc,
+                        seed,
+                        run_dir(study_dir, algo, sc, seed),
+                        spec.steps,
+                        spec.horizon,
+                        eval_every,
+                        spec.curve_episodes,
+                        spec.final_episodes,
+                        workers,
+                        conditions_for(sc),
+                        dict(spec.hyperparams.get(algo, {})),
+                        device,
+                    )
                 )
     return jobs
 
@@ -55,7 +81,9 @@ def check_spec(spec: StudySpec, study_dir: Path) -> bool:
     return True
 
 
-def run_study(spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True, device: str = "cpu") -> Path:
+def run_study(
+    spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True, device: str = "cpu"
+) -> Path:
     """Run (or continue) a study, every run on `device`. A study directory keeps its first spec."""
     study_dir = Path(study_dir)
     if not check_spec(spec, study_dir):

@@ -18,8 +18,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from spotbench.scenarios import SENSING, TERRAINS, scenario_name
 from spotbench.errors import UsageError
+from spotbench.scenarios import SENSING, TERRAINS, scenario_name
 from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
 
 
@@ -42,7 +42,11 @@ class StudySpec:
     hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name, values, allowed in (("algos", self.algos, ALGORITHMS), ("terrains", self.terrains, TERRAINS), ("sensing", self.sensing, SENSING)):
+        for name, values, allowed in (
+            ("algos", self.algos, ALGORITHMS),
+            ("terrains", self.terrains, TERRAINS),
+            ("sensing", self.sensing, SENSING),
+        ):
             if not values:
                 raise UsageError(f"--{name} needs at least one value")
             bad = [v for v in values if v not in allowed]

@@ -17,7 +17,9 @@ def resolve_device(name: str) -> str:
         raise UsageError(f"unknown device {name!r}: choose one of {', '.join(DEVICES)}")
     available = torch.cuda.is_available()
     if name == "cuda" and not available:
-        raise UsageError(f"--device cuda: no CUDA device on this machine (torch {torch.__version__}); use --device cpu or auto")
+        raise UsageError(
+            f"--device cuda: no CUDA device on this machine (torch {torch.__version__}); use --device cpu or auto"
+        )
     if name == "auto":
         return "cuda" if available else "cpu"
     return name

@@ -29,12 +29,12 @@ from spotbench.envs.config import EnvConfig, scenario
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
+from spotbench.fileio import read_json, write_json
 from spotbench.scenarios import parse_scenario
 from spotbench.seeds import LEARNING_CURVE
 from spotbench.seeds import block as seeds_block
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
 from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, algorithm_class, policy_from_model
-from spotbench.fileio import read_json, write_json
 from spotbench.train.rundir import RunDir
 
 DEFAULT_EVAL_POINTS = 20
@@ -69,15 +69,21 @@ def _training_env(params: Any, config: EnvConfig, workers: int) -> VecEnv:
     """The environments an algorithm collects from, wrapped in its normalization."""
     norm_reward = bool(getattr(params, "normalize_rewards", False))
     if params.normalize_observations or norm_reward:
-        return VecNormalize(_vec_env(config, workers), norm_obs=params.normalize_observations, norm_reward=norm_reward, gamma=getattr(params, "gamma", 0.99))
+        return VecNormalize(
+            _vec_env(config, workers),
+            norm_obs=params.normalize_observations,
+            norm_reward=norm_reward,
+            gamma=getattr(params, "gamma", 0.99),
+        )
     return _vec_env(config, workers)
 
 
 def versions() -> dict[str, str]:
+    from importlib.metadata import version
+
     import gymnasium
     import sb3_contrib
     import stable_baselines3
-    from importlib.metadata import version
 
     return {
         "python": platform.python_version(),
@@ -91,14 +97,28 @@ def versions() -> dict[str, str]:
     }
 
 
-def _sb3_common(spec: "TrainSpec", tensorboard: Path | None) -> dict[str, Any]:
-    return {"seed": spec.seed, "device": spec.device, "verbose": 0, "tensorboard_log": str(tensorboard) if tensorboard else None}
+def _sb3_common(spec: TrainSpec, tensorboard: Path | None) -> dict[str, Any]:
+    return {
+        "seed": spec.seed,
+        "device": spec.device,
+        "verbose": 0,
+        "tensorboard_log": str(tensorboard) if tensorboard else None,
+    }
 
 
 def _build_ars(p: ARSParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
     from sb3_contrib import ARS
 
-    return ARS("LinearPolicy", env, n_delta=p.n_delta, n_top=p.n_top, learning_rate=p.learning_rate, delta_std=p.delta_std, zero_policy=p.zero_policy, **common)
+    return ARS(
+        "LinearPolicy",
+        env,
+        n_delta=p.n_delta,
+        n_top=p.n_top,
+        learning_rate=p.learning_rate,
+        delta_std=p.delta_std,
+        zero_policy=p.zero_policy,
+        **common,
+    )
 
 
 def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
@@ -145,27 +165,34 @@ def _build_ppo(p: PPOParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
         gamma=p.gamma,
         gae_lambda=p.gae_lambda,
         clip_range=p.clip_range,
-        policy_kwargs={"net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)}, "log_std_init": float(np.log(p.initial_action_std))},
+        policy_kwargs={
+            "net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
+            "log_std_init": float(np.log(p.initial_action_std)),
+        },
         **common,
     )
 
 
-_BUILDERS: dict[str, Callable[[Any, VecEnv, dict[str, Any]], BaseAlgorithm]] = {"ars": _build_ars, "sac": _build_sac, "ppo": _build_ppo}
+_BUILDERS: dict[str, Callable[[Any, VecEnv, dict[str, Any]], BaseAlgorithm]] = {
+    "ars": _build_ars,
+    "sac": _build_sac,
+    "ppo": _build_ppo,
+}
 """One builder per algorithm, each driven by its Table 1 dataclass (train/hyperparams.py)."""
 
 
-def _collector_count(spec: "TrainSpec") -> int:
+def _collector_count(spec: TrainSpec) -> int:
     """Environments an algorithm collects from in-process: PPO's rollout workers; ARS spreads its
     rollouts over AsyncEval workers instead, and SAC collects from one."""
     return spec.workers if spec.algo == "ppo" else 1
 
 
-def _build(spec: "TrainSpec", config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+def _build(spec: TrainSpec, config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
     env = _training_env(spec.params, config, _collector_count(spec))
     return _BUILDERS[spec.algo](spec.params, env, _sb3_common(spec, tensorboard)), env
 
 
-def _load(spec: "TrainSpec", run: RunDir, config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
+def _load(spec: TrainSpec, run: RunDir, config: EnvConfig, tensorboard: Path | None) -> tuple[BaseAlgorithm, VecEnv]:
     algo, seed = spec.algo, spec.seed
     ckpt = run.checkpoint
     cls = algorithm_class(algo)
@@ -175,7 +202,9 @@ def _load(spec: "TrainSpec", run: RunDir, config: EnvConfig, tensorboard: Path |
     else:
         env = _vec_env(config, n_envs)
     try:
-        model = cls.load(ckpt / MODEL_FILE, env=env, device=spec.device, tensorboard_log=str(tensorboard) if tensorboard else None)
+        model = cls.load(
+            ckpt / MODEL_FILE, env=env, device=spec.device, tensorboard_log=str(tensorboard) if tensorboard else None
+        )
         if algo == "sac" and (ckpt / "replay_buffer.pkl").is_file():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     except (ValueError, OSError, EOFError, KeyError) as exc:
@@ -189,7 +218,18 @@ class LearningCurve(BaseCallback):
     """Every `eval_every` steps: evaluate the deterministic policy (a curve row) and write a full
     checkpoint; drives the progress bar between."""
 
-    def __init__(self, run: RunDir, algo: str, eval_env: SpotMicroEnv, seeds: list[int], eval_every: int, baseline: float, rows: list, wall_offset: float, bar: Any) -> None:
+    def __init__(
+        self,
+        run: RunDir,
+        algo: str,
+        eval_env: SpotMicroEnv,
+        seeds: list[int],
+        eval_every: int,
+        baseline: float,
+        rows: list,
+        wall_offset: float,
+        bar: Any,
+    ) -> None:
         super().__init__()
         self.run, self.algo, self.eval_env, self.seeds = run, algo, eval_env, seeds
         self.eval_every, self.baseline, self.rows = eval_every, baseline, rows
@@ -310,7 +350,11 @@ class TrainSpec:
         """Validate every argument (UsageError naming the bad one) before anything is written."""
         if algo not in ALGORITHMS:
             raise UsageError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
-        for name, value in (("the step budget", total_steps), ("eval episodes", eval_episodes), ("torch threads", threads)):
+        for name, value in (
+            ("the step budget", total_steps),
+            ("eval episodes", eval_episodes),
+            ("torch threads", threads),
+        ):
             if value < 1:
                 raise UsageError(f"{name} must be positive, got {value}")
         workers = workers if workers is not None else (os.cpu_count() or 1)
@@ -322,8 +366,12 @@ class TrainSpec:
         config = env_config_for(scenario_id, horizon, **(env_overrides or {}))
         params = params_for(algo, hyperparams)
         if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
-            raise UsageError(f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}")
-        return cls(algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads, device)
+            raise UsageError(
+                f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}"
+            )
+        return cls(
+            algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads, device
+        )
 
     @property
     def eval_seeds(self) -> list[int]:
@@ -359,7 +407,9 @@ def _prepare(spec: TrainSpec, run: RunDir, resume: bool, force: bool) -> None:
         record = json_round_trip(spec.record())
         for key in RESUME_KEYS:
             if previous.get(key) != record[key]:
-                raise UsageError(f"{run.path} was started with a different {key}: use another --out, or --force to start over")
+                raise UsageError(
+                    f"{run.path} was started with a different {key}: use another --out, or --force to start over"
+                )
     if state == "finished" and not force and not resume:
         raise UsageError(f"{run.path} holds a finished run: use --resume to keep it or --force to retrain")
     if state == "interrupted" and not (resume or force):
@@ -389,13 +439,31 @@ def train(
     """Train `algo` in `scenario_id` ('flat-contact', 'rough-no-contact', ...) for `total_steps`
     environment steps into `out_dir`, or continue it with `resume`. Returns the run directory."""
     spec = TrainSpec.create(
-        algo, scenario_id, seed, total_steps, workers=workers, eval_every=eval_every, eval_episodes=eval_episodes,
-        horizon=horizon, hyperparams=hyperparams, env_overrides=env_overrides, threads=threads, device=device,
+        algo,
+        scenario_id,
+        seed,
+        total_steps,
+        workers=workers,
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        horizon=horizon,
+        hyperparams=hyperparams,
+        env_overrides=env_overrides,
+        threads=threads,
+        device=device,
     )
     return run_training(spec, Path(out_dir), resume=resume, force=force, tensorboard=tensorboard, progress=progress)
 
 
-def run_training(spec: TrainSpec, out_dir: Path, *, resume: bool = False, force: bool = False, tensorboard: bool = False, progress: bool = True) -> Path:
+def run_training(
+    spec: TrainSpec,
+    out_dir: Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    tensorboard: bool = False,
+    progress: bool = True,
+) -> Path:
     """Validate the directory, then prepare, learn and finalize one run."""
     run = RunDir(out_dir)
     _prepare(spec, run, resume, force)
@@ -406,7 +474,9 @@ def run_training(spec: TrainSpec, out_dir: Path, *, resume: bool = False, force:
         try:
             import tensorboard as _tb  # noqa: F401
         except ImportError:
-            raise UsageError("TensorBoard logs need the tensorboard package: pip install 'spotbench[tensorboard]'") from None
+            raise UsageError(
+                "TensorBoard logs need the tensorboard package: pip install 'spotbench[tensorboard]'"
+            ) from None
     if force and run.path.exists():
         shutil.rmtree(run.path)
     run.path.mkdir(parents=True, exist_ok=True)
@@ -423,7 +493,9 @@ def run_training(spec: TrainSpec, out_dir: Path, *, resume: bool = False, force:
     return run.path
 
 
-def _learn(spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None, progress: bool) -> tuple[BaseAlgorithm, LearningCurve]:
+def _learn(
+    spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None, progress: bool
+) -> tuple[BaseAlgorithm, LearningCurve]:
     """Build or reload the model and learn up to the budget, evaluating on the way."""
     if run.baseline.is_file():
         baseline = read_json(run.baseline, keys=("return_mean",), what="a run's open-loop baseline")
@@ -444,12 +516,31 @@ def _learn(spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=spec.total_steps, initial=int(model.num_timesteps), unit="step", desc=f"{spec.algo} {spec.scenario} seed {spec.seed}", dynamic_ncols=True, smoothing=0.05)
-    curve = LearningCurve(run, spec.algo, eval_env, spec.eval_seeds, spec.eval_every, float(baseline["return_mean"]), rows, wall_offset, bar)
+        bar = tqdm(
+            total=spec.total_steps,
+            initial=int(model.num_timesteps),
+            unit="step",
+            desc=f"{spec.algo} {spec.scenario} seed {spec.seed}",
+            dynamic_ncols=True,
+            smoothing=0.05,
+        )
+    curve = LearningCurve(
+        run,
+        spec.algo,
+        eval_env,
+        spec.eval_seeds,
+        spec.eval_every,
+        float(baseline["return_mean"]),
+        rows,
+        wall_offset,
+        bar,
+    )
     curve.shown = int(model.num_timesteps)
     callbacks: list[BaseCallback] = [curve]
     if isinstance(spec.params, SACParams):  # Table 1's model snapshots
-        callbacks.append(CheckpointCallback(save_freq=spec.params.checkpoint_every, save_path=str(run.snapshots), name_prefix="sac"))
+        callbacks.append(
+            CheckpointCallback(save_freq=spec.params.checkpoint_every, save_path=str(run.snapshots), name_prefix="sac")
+        )
     try:
         remaining = spec.total_steps - int(model.num_timesteps)
         if isinstance(spec.params, ARSParams):
@@ -458,7 +549,12 @@ def _learn(spec: TrainSpec, run: RunDir, eval_env: SpotMicroEnv, tb: Path | None
             # direction) short of the budget; without this it overshoots by up to an update.
             remaining -= _ars_update_cost(spec.params, spec.config) - 1
         if remaining > 0:
-            learn_kwargs: dict[str, Any] = {"total_timesteps": remaining, "callback": CallbackList(callbacks), "reset_num_timesteps": False, "tb_log_name": spec.algo}
+            learn_kwargs: dict[str, Any] = {
+                "total_timesteps": remaining,
+                "callback": CallbackList(callbacks),
+                "reset_num_timesteps": False,
+                "tb_log_name": spec.algo,
+            }
             async_eval = None
             if spec.algo == "ars" and spec.workers > 1:
                 from sb3_contrib.common.vec_env import AsyncEval
