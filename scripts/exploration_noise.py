@@ -1,49 +1,53 @@
-"""Why PPO and SAC stall where ARS learns: what exploration noise costs in this task.
+"""What exploration noise costs on this task, with and without the action filter.
 
 PPO and SAC explore by adding independent Gaussian noise to every action, 50 times a second.
-On a position-controlled gait that noise becomes joint jerk, which eq. 5's smoothness term
-charges. This script measures the return of the open-loop gait under such noise: i.i.d. per step,
-and the same noise held for 10 steps (temporally correlated, as gSDE or parameter noise gives),
-against the noise-free gait, on the same seeds.
+Through the gait, IK and servos that noise becomes joint jerk and foot-placement noise, which
+eq. 5 charges. This script measures the open-loop gait's return under such noise, on the same
+seeds, in the paper's environment (actions unfiltered) and in spotbench's (a 4 Hz low-pass
+between policy and gait, spotbench.gait.action_filter):
 
-    python scripts/exploration_noise.py
+    python scripts/exploration_noise.py [--seeds 4]
 """
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.gait.bezier import ACTION_DIM, GaitConfig
 
 
-def episode_return(env: SpotMicroEnv, seed: int, std: float, hold: int) -> tuple[float, float]:
+def episode(env: SpotMicroEnv, seed: int, std: float) -> tuple[float, float, float]:
+    """Return, forward term and smoothness term of one episode of noise-only actions."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    total = smooth = 0.0
-    noise = np.zeros(14)
-    for t in range(env.config.horizon):
-        if std and t % hold == 0:
-            noise = rng.normal(0.0, std, 14)
-        _, r, terminated, truncated, info = env.step(np.clip(noise, -1, 1))
+    total = forward = smooth = 0.0
+    for _ in range(env.config.horizon):
+        _, r, terminated, truncated, info = env.step(np.clip(rng.normal(0.0, std, ACTION_DIM), -1, 1))
         total += r
+        forward += info["reward_terms"]["forward"]
         smooth += info["reward_terms"]["smoothness"]
         if terminated or truncated:
             break
-    return total, smooth
+    return total, forward, smooth
 
 
 def main() -> None:
-    env = SpotMicroEnv()
-    seeds = range(5)
-    print(f"{'noise':28} {'return':>8} {'smoothness term':>16}")
-    for label, std, hold in (
-        ("none (open-loop gait)", 0.0, 1),
-        ("std 0.2, new every step", 0.2, 1),
-        ("std 0.2, held 10 steps", 0.2, 10),
-    ):
-        rows = np.array([episode_return(env, s, std, hold) for s in seeds])
-        print(f"{label:28} {rows[:, 0].mean():8.1f} {rows[:, 1].mean():16.1f}")
-    env.close()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=4)
+    args = parser.parse_args()
+    print(f"mean over seeds 0..{args.seeds - 1}, 10 s flat episodes, randomization on")
+    print(f"{'actions':14} {'noise std':>9} {'return':>8} {'forward':>8} {'smoothness':>11}")
+    for label, cutoff in (("unfiltered", 0.0), ("filtered 4 Hz", GaitConfig().action_filter_hz)):
+        env = SpotMicroEnv(gait=GaitConfig(action_filter_hz=cutoff))
+        try:
+            for std in (0.0, 0.02, 0.05, 0.1, 0.2):
+                rows = np.array([episode(env, seed, std) for seed in range(args.seeds)]).mean(axis=0)
+                print(f"{label:14} {std:9.2f} {rows[0]:8.1f} {rows[1]:8.1f} {rows[2]:11.1f}")
+        finally:
+            env.close()
 
 
 if __name__ == "__main__":
