@@ -11,7 +11,9 @@ Where Table 1 cannot be followed as written, the deviation is stated here:
 - ARS "reward normalization": ARS v2's division of the step by the standard deviation of the
   collected returns (sigma_R in eq. 2), which sb3-contrib's ARS does; "observation normalization"
   is a running mean/std filter (VecNormalize, observations only).
-- SAC and PPO get no observation or reward normalization: Table 1 lists it for ARS only.
+- Observation normalization (the running mean/std filter) for SAC and PPO too: Table 1 lists it
+  for ARS only, but identical conditions mean identical inputs. Reward normalization stays ARS's
+  alone (PPO's `normalize_rewards` option exists; scripts/ablation.py measured it: no gain).
 - SAC's update ratio is not in Table 1: one gradient step per environment step (SB3's default,
   and the original SAC's), learning from the first 1000 steps of random actions.
 - SAC's and PPO's initial action standard deviation is not in Table 1: 0.2 for both instead of
