@@ -192,14 +192,17 @@ def main() -> None:
 
     base = best["baseline"]
     print(
-        f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):"
+        f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) "
+        f"after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):"
     )
     print(
-        f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} {'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}"
+        f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} "
+        f"{'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}"
     )
     for c in CANDIDATES:
         print(
-            f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} {c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x"
+            f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} "
+            f"{c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x"
         )
     # Overlap: collection (its warm-up rate, random actions) on one core while the rest of a
     # training step, the update, runs on the other.
@@ -207,13 +210,15 @@ def main() -> None:
     update_s = step_s - collect_s
     print(f"updates alone: {alone[1]:.1f}/s (1 thread), {alone[2]:.1f}/s (2 threads)")
     print(
-        f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: {mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)"
+        f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: "
+        f"{mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)"
     )
     print(
         f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it"
     )
     print(
-        f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x"
+        f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, "
+        f"hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x"
     )
     if args.json:
         with open(args.json, "w") as f:

@@ -53,7 +53,10 @@ def record(rows: dict[str, tuple[float, int]]) -> None:
     write_json(
         RATES_FILE,
         {
-            "machine": f"{os.cpu_count()}-core {platform.machine()} ({cpu_name()}), Python {platform.python_version()}, torch {torch.__version__}",
+            "machine": (
+                f"{os.cpu_count()}-core {platform.machine()} ({cpu_name()}), "
+                f"Python {platform.python_version()}, torch {torch.__version__}"
+            ),
             "source": "benchmarks/training_speed.py --record",
             "train": {
                 algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()
@@ -86,7 +89,8 @@ def main() -> None:
     for algo, (rate, workers) in rows.items():
         print(f"{algo:5} {workers:7d} {rate:12.0f}")
     print(
-        f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; SAC training runs at {rows['sac'][0] / bound:.0%} of that bound"
+        f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; "
+        f"SAC training runs at {rows['sac'][0] / bound:.0%} of that bound"
     )
     if args.record:
         record(rows)

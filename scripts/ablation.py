@@ -107,11 +107,17 @@ def main() -> None:
         print(json.dumps({name: results[name]}), flush=True)
     command = "python scripts/ablation.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     lines = [
-        f"# {args.algo.upper()} ablation: {args.steps} env steps, training seed 0, {args.episodes} held-out seeds ({SCENARIO})",
+        (
+            f"# {args.algo.upper()} ablation: {args.steps} env steps, training seed 0, "
+            f"{args.episodes} held-out seeds ({SCENARIO})"
+        ),
         "",
         f"Produced by `{command}`. Gain: policy return minus open-loop return, paired per seed; learned: gain > 2 SE.",
         "",
-        "| candidate | settings | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) | at bounds | step change |",
+        (
+            "| candidate | settings | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) "
+            "| at bounds | step change |"
+        ),
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
@@ -119,8 +125,10 @@ def main() -> None:
         for gait in (FILTERED, UNFILTERED):
             settings = settings.replace(f"gait={gait}", f"action filter {gait.action_filter_hz:g} Hz")
         lines.append(
-            f"| {name} | {settings} | {r['open_loop_return']:.1f} | {r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | "
-            f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | {r['mean_abs_action']:.3f} | {r['action_at_bounds']:.1%} | {r['action_change']:.3f} |"
+            f"| {name} | {settings} | {r['open_loop_return']:.1f} | {r['policy_return']:.1f} | {r['gain']:+.1f} | "
+            f"{2 * r['gain_se']:.1f} | "
+            f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | {r['mean_abs_action']:.3f} | "
+            f"{r['action_at_bounds']:.1%} | {r['action_change']:.3f} |"
         )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.algo}-ablation.md").write_text("\n".join(lines) + "\n")

@@ -83,13 +83,18 @@ def main() -> None:
     lines = [
         f"Produced by `{command}`; gain = mean paired difference over the held-out seeds, learned = gain > 2 SE.",
         "",
-        "| check | scenario | budget | steps used | train wall s | episodes | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) | step change |",
+        (
+            "| check | scenario | budget | steps used | train wall s | episodes | open loop | policy | gain | 2 SE "
+            "| learned | falls | mean abs(a) | step change |"
+        ),
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
-            f"| {name} | {r['scenario']} | {r['budget']} | {r['env_steps']} | {r['train_wall_s']:.0f} | {r['episodes']} | {r['open_loop_return']:.1f} | "
-            f"{r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | {'yes' if r['learned'] else 'no'} | {r['policy_falls']} | "
+            f"| {name} | {r['scenario']} | {r['budget']} | {r['env_steps']} | {r['train_wall_s']:.0f} | "
+            f"{r['episodes']} | {r['open_loop_return']:.1f} | "
+            f"{r['policy_return']:.1f} | {r['gain']:+.1f} | {2 * r['gain_se']:.1f} | "
+            f"{'yes' if r['learned'] else 'no'} | {r['policy_falls']} | "
             f"{r['mean_abs_action']:.3f} | {r['action_change']:.3f} |"
         )
     (args.out / "learning_check.md").write_text("\n".join(lines) + "\n")

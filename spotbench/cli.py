@@ -63,10 +63,12 @@ def _bench(args: argparse.Namespace) -> int:
         print(f"{'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} {'physics limit':>14}")
         for r in rows:
             print(
-                f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} {r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}"
+                f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} "
+                f"{r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}"
             )
         print(
-            "(physics share: wall time inside stepSimulation, timed in the env; limit: env steps/s if Python cost nothing)"
+            "(physics share: wall time inside stepSimulation, timed in the env; "
+            "limit: env steps/s if Python cost nothing)"
         )
     return 0
 

@@ -132,7 +132,8 @@ def test_deploy_check_agrees_with_the_original_run(name, exports):
         assert mine["distance"] == pytest.approx(theirs["distance"], rel=1e-3, abs=1e-4)
 
 
-BLOCKER = """
+BLOCKER = (
+    """
 import sys, json
 BLOCKED = ("torch", "stable_baselines3", "sb3_contrib", "pybullet", "gymnasium")
 class Block:
@@ -151,8 +152,10 @@ q = c.reset()
 obs = c.observation(imu=[0.0, 0.0, 0, 0, 0, 0, 0, 9.81], contacts=[1, 0, 0, 1])
 q = c.step(obs)
 us = c.pulse_widths(q)
-print(json.dumps({"q": q.tolist(), "us": us.tolist(), "modules": sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED + ("spotbench",))}))
 """
+    'print(json.dumps({"q": q.tolist(), "us": us.tolist(), "modules": '
+    'sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED + ("spotbench",))}))\n'
+)
 
 
 def test_deploy_imports_only_numpy_robot_and_gait(exports, tmp_path):

@@ -44,11 +44,14 @@ def _state(
     )
 
 
+DEFAULT_WEIGHTS = RewardWeights()
+
+
 def _terms(
     state: RobotState,
     previous: RobotState | None = None,
     action: np.ndarray | None = None,
-    weights: RewardWeights = RewardWeights(),
+    weights: RewardWeights = DEFAULT_WEIGHTS,
 ) -> dict[str, float]:
     a = np.zeros(14) if action is None else action
     metrics = step_metrics(state, StepContext(previous or _state(), a, DT, 0.0, 0.0, 0.0))

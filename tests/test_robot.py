@@ -80,7 +80,10 @@ def test_body_frame_foot_placement_round_trips():
 
 
 def test_robot_and_gait_layers_do_not_import_pybullet():
-    code = "import sys, spotbench.robot.kinematics, spotbench.robot.urdf, spotbench.gait.bezier; assert 'pybullet' not in sys.modules"
+    code = (
+        "import sys, spotbench.robot.kinematics, spotbench.robot.urdf, spotbench.gait.bezier; "
+        "assert 'pybullet' not in sys.modules"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

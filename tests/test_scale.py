@@ -37,7 +37,8 @@ def _study(study: Path, address: str | None = None) -> list[str]:
     """A process that runs the tiny study on Ray (a local instance, or the cluster at `address`),
     printing one line per finished job."""
     code = (
-        "from spotbench.study.ray_executor import RayExecutor; from spotbench.study.runner import run_study; from spotbench.study.spec import make_spec; "
+        "from spotbench.study.ray_executor import RayExecutor; from spotbench.study.runner import run_study; "
+        "from spotbench.study.spec import make_spec; "
         f"run_study(make_spec('quick', **{TINY!r}), {str(study)!r}, executor=RayExecutor({address!r}))"
     )
     return [sys.executable, "-c", code]

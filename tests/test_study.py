@@ -69,7 +69,10 @@ def _files(folder: Path) -> dict[str, bytes]:
 def test_killed_study_reruns_to_completion_without_touching_finished_runs(tmp_path):
     study = tmp_path / "study"
     spec = dict(TINY, seeds=3, steps=1200)
-    code = f"from spotbench.study.runner import run_study; from spotbench.study.spec import make_spec; run_study(make_spec('quick', **{spec!r}), {str(study)!r}, progress=False)"
+    code = (
+        "from spotbench.study.runner import run_study; from spotbench.study.spec import make_spec; "
+        f"run_study(make_spec('quick', **{spec!r}), {str(study)!r}, progress=False)"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code])
     deadline = time.time() + 300
     finished: list[Path] = []

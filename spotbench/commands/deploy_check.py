@@ -110,7 +110,8 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
     env_config = env_config_for(config["scenario"], config["env"]["horizon"])
     if env_config.control_dt != controller.control_dt:
         raise UsageError(
-            f"{run_dir} runs at {env_config.control_dt} s per step, the export at {controller.control_dt}: not the same policy"
+            f"{run_dir} runs at {env_config.control_dt} s per step, "
+            f"the export at {controller.control_dt}: not the same policy"
         )
     seeds = block(STUDY, episodes)
     policy = load_policy(run_dir)
@@ -156,12 +157,14 @@ def deploy_check(export_dir: Path, episodes: int = 3, run_dir: Path | None = Non
         reasons.append(f"actions differ by up to {robot.max_action_error:.2g} (> {ACTION_TOLERANCE})")
     if robot.max_target_error > TARGET_TOLERANCE:
         reasons.append(
-            f"joint targets differ from the simulator's by up to {robot.max_target_error:.2g} rad (> {TARGET_TOLERANCE})"
+            f"joint targets differ from the simulator's by up to {robot.max_target_error:.2g} rad "
+            f"(> {TARGET_TOLERANCE})"
         )
     for key in ("return", "distance"):
         if not result[f"{key}_agree"]:
             reasons.append(
-                f"mean {key} {result[f'{key}_mean'][0]:.4g} against {result[f'{key}_mean'][1]:.4g}, beyond two standard errors of the paired difference"
+                f"mean {key} {result[f'{key}_mean'][0]:.4g} against {result[f'{key}_mean'][1]:.4g}, "
+                "beyond two standard errors of the paired difference"
             )
     result["agree"], result["reason"] = not reasons, "; ".join(reasons)
     return result

@@ -69,7 +69,8 @@ def export_model(
     observation = observation_layout(env)
     if model.observation_space.shape != (len(observation["low"]),) or model.action_space.shape != (ACTION_DIM,):
         raise UsageError(
-            f"the model reads {model.observation_space.shape} and writes {model.action_space.shape}; the environment has {len(observation['low'])} observation and {ACTION_DIM} action values"
+            f"the model reads {model.observation_space.shape} and writes {model.action_space.shape}; "
+            f"the environment has {len(observation['low'])} observation and {ACTION_DIM} action values"
         )
     layers, squash = actor_modules(model)
     arrays: dict[str, np.ndarray] = {}
@@ -136,7 +137,8 @@ def actor_modules(model: BaseAlgorithm) -> tuple[list[tuple[np.ndarray, np.ndarr
         )
     else:
         raise UsageError(
-            f"cannot export a {type(policy).__name__} (gSDE or an unknown policy): ARS LinearPolicy/MlpPolicy, SAC and PPO MlpPolicy are supported"
+            f"cannot export a {type(policy).__name__} (gSDE or an unknown policy): "
+            "ARS LinearPolicy/MlpPolicy, SAC and PPO MlpPolicy are supported"
         )
     if not isinstance(extractor, FlattenExtractor):
         raise UsageError(
@@ -166,7 +168,10 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
             "source": "sensor",
             "values": ["roll", "pitch", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"],
             "units": ["rad"] * 2 + ["rad/s"] * 3 + ["m/s^2"] * 3,
-            "meaning": "roll and pitch (ZYX Euler angles of the body); body-frame angular rate; body-frame specific force (+9.81 m/s^2 along z at rest)",
+            "meaning": (
+                "roll and pitch (ZYX Euler angles of the body); body-frame angular rate; "
+                "body-frame specific force (+9.81 m/s^2 along z at rest)"
+            ),
         },
         {
             "name": "leg_phases",
@@ -210,7 +215,8 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
     size = sum(len(s["values"]) for s in segments)
     if size != observation_dim(env["contact_sensing"], env["joint_observations"]) or size != low.size:
         raise UsageError(
-            f"the environment's observation has {low.size} values but the export layout describes {size}: update observation_layout in {__name__}"
+            f"the environment's observation has {low.size} values but the export layout describes {size}: "
+            f"update observation_layout in {__name__}"
         )
     return {
         "segments": segments,

@@ -36,7 +36,8 @@ def _export(args: argparse.Namespace) -> int:
 
     out = export_run(args.run_dir, args.out, force=args.force)
     print(
-        f"exported {args.run_dir} -> {out}: controller.json, arrays.npz, servos.json (DS3218 default: calibrate it for your robot, see docs/robot.md)"
+        f"exported {args.run_dir} -> {out}: controller.json, arrays.npz, servos.json "
+        "(DS3218 default: calibrate it for your robot, see docs/robot.md)"
     )
     return 0
 
@@ -46,20 +47,25 @@ def _deploy_check(args: argparse.Namespace) -> int:
 
     r = deploy_check(args.export_dir, args.episodes, args.run)
     print(
-        f"deploy-check {args.export_dir} against {r['run']} ({r['scenario']}, {len(r['seeds'])} randomized episodes of up to {r['horizon']} steps)"
+        f"deploy-check {args.export_dir} against {r['run']} "
+        f"({r['scenario']}, {len(r['seeds'])} randomized episodes of up to {r['horizon']} steps)"
     )
     print(
-        f"{'seed':>8} {'return export':>14} {'return run':>11} {'distance export':>16} {'distance run':>13} {'same until step':>16}"
+        f"{'seed':>8} {'return export':>14} {'return run':>11} {'distance export':>16} "
+        f"{'distance run':>13} {'same until step':>16}"
     )
     for seed, e, o in zip(r["seeds"], r["export"], r["original"]):
         print(
-            f"{seed:>8} {e['return']:14.4f} {o['return']:11.4f} {e['distance']:16.4f} {o['distance']:13.4f} {'end' if e['parts_at'] is None else e['parts_at']:>16}"
+            f"{seed:>8} {e['return']:14.4f} {o['return']:11.4f} {e['distance']:16.4f} {o['distance']:13.4f} "
+            f"{'end' if e['parts_at'] is None else e['parts_at']:>16}"
         )
     print(
-        f"{'mean':>8} {r['return_mean'][0]:14.4f} {r['return_mean'][1]:11.4f} {r['distance_mean'][0]:16.4f} {r['distance_mean'][1]:13.4f}"
+        f"{'mean':>8} {r['return_mean'][0]:14.4f} {r['return_mean'][1]:11.4f} "
+        f"{r['distance_mean'][0]:16.4f} {r['distance_mean'][1]:13.4f}"
     )
     print(
-        f"per step over {r['steps']} steps: max |action export - action run| = {r['max_action_error']:.2g}, max |joint target - simulator's| = {r['max_target_error']:.2g} rad"
+        f"per step over {r['steps']} steps: max |action export - action run| = {r['max_action_error']:.2g}, "
+        f"max |joint target - simulator's| = {r['max_target_error']:.2g} rad"
     )
     print("agree" if r["agree"] else f"DISAGREE: {r['reason']}")
     return 0 if r["agree"] else 1

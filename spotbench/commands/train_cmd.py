@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     )
     status = json.loads((path / "status.json").read_text())
     print(
-        f"run finished: {path} ({status['env_steps']} env steps, {status['wall_s']:.0f} s); curve: {path / 'learning_curve.csv'}"
+        f"run finished: {path} ({status['env_steps']} env steps, {status['wall_s']:.0f} s); "
+        f"curve: {path / 'learning_curve.csv'}"
     )
     return 0

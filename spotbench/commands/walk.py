@@ -74,7 +74,8 @@ def _write_gif(path: Path, frames: list[np.ndarray], fps: int) -> None:
 
 def print_walk(result: dict) -> None:
     print(
-        f"open-loop trot on {result['terrain']} terrain, {result['seconds']:g} s episodes, randomization {'on' if result['randomize'] else 'off'}"
+        f"open-loop trot on {result['terrain']} terrain, {result['seconds']:g} s episodes, "
+        f"randomization {'on' if result['randomize'] else 'off'}"
     )
     print(
         f"{'seed':>5} {'distance m':>11} {'speed m/s':>10} {'fell':>5} {'return':>8}  "
@@ -83,10 +84,12 @@ def print_walk(result: dict) -> None:
     for e in result["episodes"]:
         terms = " ".join(f"{e['reward_terms'][k]:10.2f}" for k in REWARD_TERMS)
         print(
-            f"{e['seed']:5d} {e['distance']:11.2f} {e['mean_forward_velocity']:10.3f} {str(e['fell']):>5} {e['return']:8.1f}  {terms}"
+            f"{e['seed']:5d} {e['distance']:11.2f} {e['mean_forward_velocity']:10.3f} "
+            f"{str(e['fell']):>5} {e['return']:8.1f}  {terms}"
         )
     print(
-        f"mean distance {result['mean_distance']:.2f} m, mean speed {result['mean_forward_velocity']:.3f} m/s, falls {result['falls']}/{len(result['episodes'])}"
+        f"mean distance {result['mean_distance']:.2f} m, mean speed {result['mean_forward_velocity']:.3f} m/s, "
+        f"falls {result['falls']}/{len(result['episodes'])}"
     )
     if result["gif"]:
         print(f"animation: {result['gif']}")

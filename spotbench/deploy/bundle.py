@@ -96,7 +96,8 @@ def read_export(directory: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]
         raise ExportError(f"{directory / SPEC_FILE} is not a spotbench controller file (format {FORMAT!r} expected)")
     if spec.get("format_version") != FORMAT_VERSION:
         raise ExportError(
-            f"{directory / SPEC_FILE} has format version {spec.get('format_version')!r}; this spotbench reads version {FORMAT_VERSION}"
+            f"{directory / SPEC_FILE} has format version {spec.get('format_version')!r}; "
+            f"this spotbench reads version {FORMAT_VERSION}"
         )
     path = directory / str(spec["arrays"]["file"])
     if not path.is_file():

@@ -67,7 +67,8 @@ class Calibration:
         names = tuple(s.name for s in servos)
         if names != JOINT_NAMES:
             raise ExportError(
-                f"{source or 'calibration'}: expected the joints {', '.join(JOINT_NAMES)} in that order, got {', '.join(names)}"
+                f"{source or 'calibration'}: expected the joints {', '.join(JOINT_NAMES)} in that order, "
+                f"got {', '.join(names)}"
             )
         for servo in servos:
             servo.check()
@@ -107,7 +108,8 @@ class Calibration:
                 missing, unknown = known - set(entry), set(entry) - known
                 if missing or unknown:
                     raise ExportError(
-                        f"{path}: servo {entry.get('name', '?')} lacks {sorted(missing)} / has unknown {sorted(unknown)}"
+                        f"{path}: servo {entry.get('name', '?')} lacks {sorted(missing)} "
+                        f"/ has unknown {sorted(unknown)}"
                     )
                 servos.append(ServoCalibration(**entry))
         except (KeyError, TypeError, AttributeError):

@@ -52,7 +52,8 @@ def gait_config(values: dict[str, Any]) -> GaitConfig:
     unknown = sorted(set(values) - known)
     if unknown:
         raise ExportError(
-            f"{SPEC_FILE}: gait parameters {unknown} are unknown to this spotbench; export and robot need the same version"
+            f"{SPEC_FILE}: gait parameters {unknown} are unknown to this spotbench; "
+            "export and robot need the same version"
         )
     try:
         return GaitConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
@@ -65,7 +66,8 @@ def _check_robot(exported: dict[str, Any]) -> None:
     for key, value in robot_parameters().items():
         if exported.get(key) != value:
             raise ExportError(
-                f"{SPEC_FILE}: exported for {key}={exported.get(key)}, but this spotbench.robot has {value}: the policy was trained for another robot"
+                f"{SPEC_FILE}: exported for {key}={exported.get(key)}, but this spotbench.robot has {value}: "
+                "the policy was trained for another robot"
             )
 
 
@@ -90,11 +92,13 @@ class Controller:
         own = {name for name, _, source in self._segments if source == "gait"}
         if own - set(self._gait_values()):
             raise ExportError(
-                f"{SPEC_FILE}: observation values {sorted(own - set(self._gait_values()))} would come from the controller, which cannot make them"
+                f"{SPEC_FILE}: observation values {sorted(own - set(self._gait_values()))} "
+                "would come from the controller, which cannot make them"
             )
         if not (self.observation_dim == policy.observation_dim == self._low.size == self._high.size):
             raise ExportError(
-                f"{SPEC_FILE}: the observation layout has {self.observation_dim} values, the policy reads {policy.observation_dim}"
+                f"{SPEC_FILE}: the observation layout has {self.observation_dim} values, "
+                f"the policy reads {policy.observation_dim}"
             )
         if action_dim != ACTION_DIM or policy.low.size != ACTION_DIM:
             raise ExportError(

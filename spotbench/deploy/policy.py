@@ -99,7 +99,8 @@ class MlpPolicy:
                 or (bias is not None and bias.shape != weight.shape[:1])
             ):
                 raise ExportError(
-                    f"policy layer {i}: weight {weight.shape} and bias {None if bias is None else bias.shape} do not chain"
+                    f"policy layer {i}: weight {weight.shape} and bias {None if bias is None else bias.shape} "
+                    "do not chain"
                 )
             if entry["activation"] not in ACTIVATIONS:
                 raise ExportError(
@@ -126,6 +127,7 @@ class MlpPolicy:
             )
             if norm.mean.shape != (layers[0].weight.shape[1],) or norm.var.shape != norm.mean.shape:
                 raise ExportError(
-                    f"normalizer statistics {norm.mean.shape}, {norm.var.shape} do not fit the policy's {layers[0].weight.shape[1]} inputs"
+                    f"normalizer statistics {norm.mean.shape}, {norm.var.shape} "
+                    f"do not fit the policy's {layers[0].weight.shape[1]} inputs"
                 )
         return cls(layers, policy["squash"], low, high, norm)

@@ -38,8 +38,9 @@ class RewardWeights:
     what the open-loop trot produces on flat ground (`spotbench walk --episodes 10`, README):
     posture |roll|+|pitch| ~0.06 rad -> 0.06 per step, smoothness Sum qdd^2 ~1e5 rad^2/s^4 ->
     0.1, slip (contact-point speed summed over stance feet) ~0.03 m/s -> 0.016; none outweighs
-    the forward term for that gait (asserted in tests/test_env.py). energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per step. The
-    fall penalty equals ~40 steps of good walking: large enough that falling never pays.
+    the forward term for that gait (asserted in tests/test_env.py). energy 0.01 per unit Sum u^2
+    costs a saturated action 0.14 per step. The fall penalty equals ~40 steps of good walking:
+    large enough that falling never pays.
     """
 
     forward: float = _term(2.0, "forward_velocity", +1.0)

@@ -112,7 +112,8 @@ def print_evaluation(path: Path) -> None:
     data = read_json(path)
     s = data["summary"]
     print(
-        f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: {s['episodes']} episodes -> {path}"
+        f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: "
+        f"{s['episodes']} episodes -> {path}"
     )
     for key in (
         "return_mean",

@@ -18,8 +18,9 @@ velocity-proportional part, back-EMF plus the randomised viscous friction b, is 
 damping, applied inside every physics step. PyBullet applies that damping explicitly, which is
 stable only while dt·lambda_max(M^-1 D) < 2; the motor's reflected rotor inertia (the armature,
 ServoRating.armature), which the world adds to each joint, keeps that product below 0.8 over the
-whole joint range and every randomisation draw, and gives the servo its mechanical bandwidth. This replaces what prior art did, PyBullet's POSITION_CONTROL with a 100 N·m force,
-which neither lags nor saturates.
+whole joint range and every randomisation draw, and gives the servo its mechanical bandwidth.
+This replaces what prior art did, PyBullet's POSITION_CONTROL with a 100 N·m force, which
+neither lags nor saturates.
 """
 
 from __future__ import annotations

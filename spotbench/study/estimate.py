@@ -132,7 +132,10 @@ def format_plan(
     runs = [job for job in jobs if job.algo != "open-loop"]
     lines = [
         f"study {spec.preset!r} into {study_dir} (dry run: nothing written)",
-        f"{_count(len(jobs), 'job')}: {_count(len(jobs) - len(runs), 'open-loop reference')} and {_count(len(runs), 'training run')} ({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
+        f"{_count(len(jobs), 'job')}: {_count(len(jobs) - len(runs), 'open-loop reference')} "
+        f"and {_count(len(runs), 'training run')} "
+        f"({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), "
+        f"{spec.steps:,} env steps each, {spec.horizon}-step episodes"
         + (f"; {len(jobs) - len(todo)} already done in {study_dir} (not counted)" if len(todo) < len(jobs) else ""),
         "",
         f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}",
@@ -143,11 +146,15 @@ def format_plan(
     for (algo, scenario), group in groups.items():
         seeds = "" if algo == "open-loop" else f" seeds {','.join(str(c.job.seed) for c in group)}"
         lines.append(
-            f"{algo + ' ' + scenario + seeds:36} {len(group):4d} {group[0].job.cpus:4d} {duration(max(c.wall_s for c in group)):>10}"
+            f"{algo + ' ' + scenario + seeds:36} {len(group):4d} {group[0].job.cpus:4d} "
+            f"{duration(max(c.wall_s for c in group)):>10}"
         )
     lines += [
         "",
-        f"{'algorithm':10} {'runs':>4} {'train env steps':>16} {'eval env steps':>15} {'updates':>18} {'core-hours':>10}",
+        (
+            f"{'algorithm':10} {'runs':>4} {'train env steps':>16} {'eval env steps':>15} "
+            f"{'updates':>18} {'core-hours':>10}"
+        ),
     ]
     for algo in (*spec.algos, "open-loop"):
         group = [c for c in costs if c.job.algo == algo]
@@ -158,14 +165,21 @@ def format_plan(
             n = sum(updates(algo, c.job.steps, params_for(algo, c.job.hyperparams), c.job.horizon) for c in group)
             count = f">={n:,} policy" if algo == "ars" else f"{n:,} gradient"
         lines.append(
-            f"{algo:10} {len(group):4d} {sum(c.train_steps for c in group):16,} {sum(c.eval_steps for c in group):15,} {count:>18} {sum(c.core_s for c in group) / 3600:10,.1f}"
+            f"{algo:10} {len(group):4d} {sum(c.train_steps for c in group):16,} "
+            f"{sum(c.eval_steps for c in group):15,} {count:>18} {sum(c.core_s for c in group) / 3600:10,.1f}"
         )
     total = sum(c.core_s for c in costs)
     lines += [
-        f"{'total':10} {len(costs):4d} {sum(c.train_steps for c in costs):16,} {sum(c.eval_steps for c in costs):15,} {'':>18} {total / 3600:10,.1f}",
+        (
+            f"{'total':10} {len(costs):4d} {sum(c.train_steps for c in costs):16,} "
+            f"{sum(c.eval_steps for c in costs):15,} {'':>18} {total / 3600:10,.1f}"
+        ),
         "(eval env steps: at most, episodes that fall end early; ARS's updates: at least, for the same reason)",
         "",
-        f"wall time, this machine ({cores} cores, local executor, {slots} {'job' if slots == 1 else 'jobs'} at a time): {duration(pool_wall_s(costs, slots))}",
+        (
+            f"wall time, this machine ({cores} cores, local executor, {slots} {'job' if slots == 1 else 'jobs'} "
+            f"at a time): {duration(pool_wall_s(costs, slots))}"
+        ),
         f"wall time, Ray on this machine ({cores} CPUs): {duration(cluster_wall_s(costs, cores))}",
     ]
     for cpus in cluster_cpus:

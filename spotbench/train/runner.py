@@ -367,7 +367,8 @@ class TrainSpec:
         params = params_for(algo, hyperparams)
         if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
             raise UsageError(
-                f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = {_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}"
+                f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = "
+                f"{_ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}"
             )
         return cls(
             algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads, device
