@@ -307,3 +307,13 @@ def test_foreign_files_beside_the_study_are_ignored(tmp_path):
     (study / "notes.json").write_text("not json")
     (study / SEED0 / "eval" / "my-analysis.json").write_text("[]")
     assert "## Set-up" in _report(study)
+
+
+def test_a_run_below_the_open_loop_gait_is_called_a_budget_too_small_in_words():
+    from spotbench.report.aggregate import Estimate
+    from spotbench.report.build import against_open_loop
+
+    below = against_open_loop("sac", Estimate(-50.0, -80.0, -20.0), 30.0, 30_000)
+    assert "too few" in below and "SAC" in below and "30,000" in below
+    assert "improves" in against_open_loop("ars", Estimate(50.0, 40.0, 60.0), 30.0, 30_000)
+    assert "not distinguishable" in against_open_loop("ppo", Estimate(31.0, 20.0, 45.0), 30.0, 30_000)

@@ -282,7 +282,44 @@ def _final_performance(data: StudyData, out: Path) -> list[str]:
         gaps += [f"{m.label} of the open-loop gait in {sc}" for m, v in zip(METRICS, open_loop) if math.isnan(v)]
         rows.append(["open-loop gait", *(fmt(v) for v in open_loop)])
         lines += [f"### {sc}", "", *_table(["policy", *(m.heading for m in METRICS)], rows)]
+        lines += _against_open_loop(data, sc, open_loop[0])
     return lines + _no_data_note(gaps)
+
+
+def against_open_loop(algo: str, e: Estimate, open_loop: float, steps: int) -> str:
+    """One sentence: did `algo` improve on the open-loop gait it starts from, in words. A final
+    return below the gait is a budget too small for that algorithm, not a finding about it."""
+    name = algo.upper()
+    if not e.has_data or math.isnan(open_loop):
+        return f"- {name}: no data to compare with the open-loop gait."
+    if e.low > open_loop:
+        return (
+            f"- {name} improves on the open-loop gait ({fmt(e.value)} against {fmt(open_loop)}; the whole CI above it)."
+        )
+    if e.high < open_loop:
+        return (
+            f"- {name} ends below the open-loop gait it starts from ({fmt(e.value)} against {fmt(open_loop)}): "
+            f"{steps:,} env steps are too few for {name} to improve on it here, which says nothing about "
+            f"{name} at the paper's budget."
+        )
+    return (
+        f"- {name} is not distinguishable from the open-loop gait at {steps:,} env steps "
+        f"(its CI contains {fmt(open_loop)})."
+    )
+
+
+def _against_open_loop(data: StudyData, scenario: str, open_loop_return: float) -> list[str]:
+    cond = own_condition(scenario)
+    return [
+        "",
+        *(
+            against_open_loop(
+                algo, estimate([data.scores(algo, scenario, cond, "return_mean")]), open_loop_return, data.spec.steps
+            )
+            for algo in data.spec.algos
+        ),
+        "",
+    ]
 
 
 def _improvement(data: StudyData, out: Path) -> list[str]:
