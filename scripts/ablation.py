@@ -18,12 +18,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from spotbench.envs.config import env_config_for
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.evaluate.paired import open_loop_returns, paired_comparison
 from spotbench.gait.bezier import GaitConfig
 from spotbench.seeds import HELD_OUT, block
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import env_config_for, train
+from spotbench.train.runner import train
 
 SCENARIO = "flat-contact"
 TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}

@@ -21,11 +21,12 @@ import sys
 import time
 from pathlib import Path
 
+from spotbench.envs.config import env_config_for
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.evaluate.paired import paired_comparison
 from spotbench.seeds import HELD_OUT, block
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import env_config_for, train
+from spotbench.train.runner import train
 
 CHECKS = {
     "ars-flat": ("ars", "flat-contact", 300_000, 16),

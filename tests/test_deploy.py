@@ -24,11 +24,12 @@ from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibrat
 from spotbench.deploy.bundle import ARRAYS_FILE, CALIBRATION_FILE, SPEC_FILE, sha256
 from spotbench.deploy.calibration import DS3218_US_PER_RAD, JOINT_NAMES
 from spotbench.deploy.controller import gait_config
+from spotbench.envs.config import env_config_for
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.gait.bezier import GaitConfig
 from spotbench.robot import spec
 from spotbench.train.policies import NORMALIZER_FILE, load_policy
-from spotbench.train.runner import env_config_for, train
+from spotbench.train.runner import train
 
 SCENARIO, HORIZON = "flat-contact", 50
 SMALL = {

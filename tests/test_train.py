@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from spotbench.cli import main
+from spotbench.envs.config import env_config_for
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.train.hyperparams import TABLE1, params_for
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import env_config_for, train
+from spotbench.train.runner import train
 
 SMALL = {
     "ars": ({"n_delta": 4, "n_top": 2}, 1600),

@@ -24,13 +24,13 @@ from typing import Any
 import numpy as np
 
 from spotbench.deploy.controller import Controller
+from spotbench.envs.config import env_config_for
 from spotbench.envs.rollout import Policy, run_episode
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.seeds import STUDY, block
 from spotbench.train.policies import load_policy
 from spotbench.train.rundir import read_json
-from spotbench.train.runner import env_config_for
 
 ACTION_TOLERANCE = 1e-5
 TARGET_TOLERANCE = 1e-6

@@ -17,7 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from spotbench.errors import UsageError
 from spotbench.gait.bezier import GaitConfig
+from spotbench.scenarios import parse_scenario
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
@@ -116,3 +118,18 @@ def scenario(terrain: str = "flat", contact_sensing: bool = True, randomize: boo
     return EnvConfig(
         terrain=TerrainConfig(kind=terrain), contact_sensing=contact_sensing, randomize=randomize, **overrides
     )
+
+
+def env_config_for(scenario_id: str, horizon: int | None = None, **overrides: Any) -> EnvConfig:
+    """The environment every algorithm trains in for a scenario like 'flat-contact'; keyword
+    overrides replace EnvConfig fields (for ablations: the same for every algorithm compared)."""
+    try:
+        terrain, sensing = parse_scenario(scenario_id)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if horizon is not None:
+        overrides["horizon"] = horizon
+    try:
+        return scenario(terrain, contact_sensing=sensing == "contact", randomize=True, **overrides)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"bad environment override {overrides}: {exc}") from None

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from spotbench.envs.config import env_config_for
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
@@ -19,7 +20,6 @@ from spotbench.fileio import read_json, write_json
 from spotbench.scenarios import SENSING, TERRAINS, condition_name, parse_scenario, scenario_name
 from spotbench.seeds import STUDY, block
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import env_config_for
 
 RUN_CONFIG_KEYS = ("algo", "scenario", "seed", "env")
 

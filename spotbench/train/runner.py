@@ -25,12 +25,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 import spotbench
-from spotbench.envs.config import EnvConfig, scenario
+from spotbench.envs.config import EnvConfig, env_config_for
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
-from spotbench.scenarios import parse_scenario
 from spotbench.seeds import LEARNING_CURVE
 from spotbench.seeds import block as seeds_block
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
@@ -38,21 +37,6 @@ from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, algorithm_clas
 from spotbench.train.rundir import RunDir
 
 DEFAULT_EVAL_POINTS = 20
-
-
-def env_config_for(scenario_id: str, horizon: int | None = None, **overrides: Any) -> EnvConfig:
-    """The environment every algorithm trains in for a scenario like 'flat-contact'; keyword
-    overrides replace EnvConfig fields (for ablations: the same for every algorithm compared)."""
-    try:
-        terrain, sensing = parse_scenario(scenario_id)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    if horizon is not None:
-        overrides["horizon"] = horizon
-    try:
-        return scenario(terrain, contact_sensing=sensing == "contact", randomize=True, **overrides)
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"bad environment override {overrides}: {exc}") from None
 
 
 def _make_env(config: EnvConfig) -> SpotMicroEnv:
