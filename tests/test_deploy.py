@@ -344,3 +344,34 @@ def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("spotbench: error:"), (args, lines)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and not (tmp_path / "x").exists()
+
+
+def test_the_controller_makes_the_last_action_observation_itself(tmp_path):
+    """With last_action_observation the controller fills in the previous (filtered) action as
+    the simulator does, and still reproduces the env's joint targets."""
+    overrides, steps = SMALL["ppo"]
+    extra = {"last_action_observation": True}
+    run = train(
+        "ppo",
+        SCENARIO,
+        0,
+        steps,
+        tmp_path / "ppo",
+        workers=1,
+        eval_every=steps,
+        eval_episodes=1,
+        horizon=HORIZON,
+        hyperparams=overrides,
+        env_overrides=extra,
+        progress=False,
+    )
+    controller = Controller.load(export_run(run, tmp_path / "export"))
+    env = SpotMicroEnv(config=env_config_for(SCENARIO, HORIZON, **extra))
+    try:
+        observations, start, targets = _record(env, load_policy(run), seed=3)
+    finally:
+        env.close()
+    np.testing.assert_array_equal(controller.reset(), start)
+    for obs, commanded in zip(observations, targets):
+        np.testing.assert_allclose(controller.observation(**controller.readings(obs)), obs, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(controller.step(obs), commanded, rtol=0, atol=1e-6)

@@ -211,9 +211,20 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
                 "meaning": "servo speed feedback",
             }
         )
-    low, high = observation_bounds(env["contact_sensing"], env["joint_observations"])
+    last_action = bool(env.get("last_action_observation", False))
+    if last_action:
+        segments.append(
+            {
+                "name": "last_action",
+                "source": "gait",
+                "values": action_semantics()["names"],
+                "units": ["1"] * ACTION_DIM,
+                "meaning": "the previous step's action as it reached the gait (after clipping and the action filter)",
+            }
+        )
+    low, high = observation_bounds(env["contact_sensing"], env["joint_observations"], last_action)
     size = sum(len(s["values"]) for s in segments)
-    if size != observation_dim(env["contact_sensing"], env["joint_observations"]) or size != low.size:
+    if size != observation_dim(env["contact_sensing"], env["joint_observations"], last_action) or size != low.size:
         raise UsageError(
             f"the environment's observation has {low.size} values but the export layout describes {size}: "
             f"update observation_layout in {__name__}"

@@ -81,6 +81,8 @@ class Controller:
             self.control_dt = float(spec["control_dt"])
             self.gait = BezierGait(gait_config(spec["gait"]))
             self.action_filter = ActionFilter(self.gait.config.action_filter_hz, self.control_dt, ACTION_DIM)
+            self._applied = np.zeros(ACTION_DIM)
+            """The last action that reached the gait (the last_action observation segment)."""
             layout = spec["observation"]
             self._segments = [(s["name"], len(s["values"]), s["source"]) for s in layout["segments"]]
             self._low = np.array(layout["low"], dtype=np.float32)
@@ -188,8 +190,9 @@ class Controller:
         else:
             a = self.action_filter(np.clip(action, -1.0, 1.0))
             self.gait.advance(self.control_dt, a)
+        self._applied = a
         return np.clip(legs_ik(self.gait.foot_targets(a)), self._lower, self._upper)
 
     def _gait_values(self) -> dict[str, Callable[[], np.ndarray]]:
         """Observation values the controller makes itself, by segment name."""
-        return {"leg_phases": lambda: self.gait.leg_phases}
+        return {"leg_phases": lambda: self.gait.leg_phases, "last_action": lambda: self._applied.copy()}
