@@ -43,6 +43,7 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1}, {"gait": FILTERED}),
         "filter-4hz-std-0.1-reward-norm": ({"initial_action_std": 0.1, "normalize_rewards": True}, {"gait": FILTERED}),
+        "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
     },
     "sac": {
         "table1": (TABLE1, {"gait": UNFILTERED}),
@@ -54,6 +55,11 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         ),
         "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
+        "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
+        "filter-4hz-last-action-std-0.1": (
+            {"initial_action_std": 0.1, "target_entropy_per_action": -0.9},
+            {"gait": FILTERED, "last_action_observation": True},
+        ),
     },
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment
