@@ -42,11 +42,21 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/learning_check"))
     parser.add_argument("--only", nargs="+", choices=list(CHECKS), default=list(CHECKS))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--budget", action="append", default=[], metavar="CHECK=STEPS", help="a smaller budget for a check"
+    )
     args = parser.parse_args()
+    budgets = {name: check[2] for name, check in CHECKS.items()}
+    for item in args.budget:
+        name, _, steps = item.partition("=")
+        if name not in CHECKS or not steps.isdigit():
+            parser.error(f"--budget expects CHECK=STEPS with CHECK one of {list(CHECKS)}, got {item!r}")
+        budgets[name] = int(steps)
     results_path = args.out / "learning_check.json"
     results = json.loads(results_path.read_text()) if results_path.is_file() else {}
     for name in args.only:
-        algo, scenario_id, budget, episodes = CHECKS[name]
+        algo, scenario_id, _, episodes = CHECKS[name]
+        budget = budgets[name]
         run_dir = args.out / name
         started = time.time()
         train(
