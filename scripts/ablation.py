@@ -57,6 +57,7 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
         "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
         "filter-4hz-warmup-10k": ({"initial_action_std": 0.2, "learning_starts": 10_000}, {"gait": FILTERED}),
+        "filter-4hz-critic-first-10k": ({"initial_action_std": 0.2, "actor_delay": 10_000}, {"gait": FILTERED}),
         "filter-4hz-last-action-std-0.1": (
             {"initial_action_std": 0.1, "target_entropy_per_action": -0.9},
             {"gait": FILTERED, "last_action_observation": True},

@@ -63,6 +63,8 @@ class SACParams:
     """Not in Table 1 for SAC: the same observation filter as ARS, so all three see the same inputs."""
     learning_starts: int = 1000
     gradient_steps: int = 1
+    actor_delay: int = 0
+    """Not in Table 1: gradient steps for which only the critic learns (spotbench.train.sac)."""
     train_freq: int = 1
     """Env steps between update phases; with gradient_steps the same, one update per env step."""
     target_entropy_per_action: float = -1.0

@@ -7,7 +7,7 @@ import pickle
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -21,7 +21,9 @@ NORMALIZER_FILE = "vecnormalize.pkl"
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     from sb3_contrib import ARS
 
-    return {"ars": ARS, "sac": SAC, "ppo": PPO}[algo]
+    from spotbench.train.sac import DelayedActorSAC
+
+    return {"ars": ARS, "sac": DelayedActorSAC, "ppo": PPO}[algo]
 
 
 def policy_from_model(model: BaseAlgorithm, normalizer: VecNormalize | None = None) -> Policy:

@@ -106,9 +106,9 @@ def _build_ars(p: ARSParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
 
 
 def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
-    from stable_baselines3 import SAC
+    from spotbench.train.sac import DelayedActorSAC
 
-    model = SAC(
+    model = DelayedActorSAC(
         "MlpPolicy",
         env,
         learning_rate=p.learning_rate,
@@ -119,6 +119,7 @@ def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
         gamma=p.gamma,
         gradient_steps=p.gradient_steps,
         train_freq=p.train_freq,
+        actor_delay=p.actor_delay,
         ent_coef=f"auto_{p.initial_entropy_coefficient}",
         target_entropy=p.target_entropy_per_action * int(np.prod(env.action_space.shape)),
         policy_kwargs={"net_arch": list(p.net_arch)},
