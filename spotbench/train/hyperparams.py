@@ -63,8 +63,11 @@ class SACParams:
     """Not in Table 1 for SAC: the same observation filter as ARS, so all three see the same inputs."""
     learning_starts: int = 1000
     gradient_steps: int = 1
-    actor_delay: int = 0
-    """Not in Table 1: gradient steps for which only the critic learns (spotbench.train.sac)."""
+    actor_delay: int = 10_000
+    """Not in Table 1: gradient steps for which only the critic learns (spotbench.train.sac).
+    scripts/ablation.py, 40 k steps, 12 held-out seeds, action filter on: plain SAC ends 438 below
+    the open-loop gait (its deterministic actions jump by 0.40 a step), with the actor held for
+    the first 10 k steps 154 below. Neither learns within that budget; this one collapses less."""
     train_freq: int = 1
     """Env steps between update phases; with gradient_steps the same, one update per env step."""
     target_entropy_per_action: float = -1.0
