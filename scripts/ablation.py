@@ -114,6 +114,8 @@ def main() -> None:
             **result.as_dict(),
         }
         print(json.dumps({name: results[name]}), flush=True)
+        args.out.mkdir(parents=True, exist_ok=True)
+        results_path.write_text(json.dumps(results, indent=2) + "\n")  # kept if a later candidate is stopped
     command = "python scripts/ablation.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     lines = [
         (
