@@ -46,22 +46,26 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
     },
     "sac": {
-        "table1": (TABLE1, {"gait": UNFILTERED}),
-        "obs-norm": ({"initial_action_std": 0.2}, {"gait": UNFILTERED}),
-        "low-std": ({"initial_action_std": 0.02, "target_entropy_per_action": -2.5}, {"gait": UNFILTERED}),
-        "low-std-last-action": (
-            {"initial_action_std": 0.02, "target_entropy_per_action": -2.5},
-            {"gait": UNFILTERED, "last_action_observation": True},
+        "table1": ({**TABLE1, "actor_delay": 0}, {"gait": UNFILTERED}),
+        "obs-norm": ({"initial_action_std": 0.2, "actor_delay": 0}, {"gait": UNFILTERED}),
+        "low-std": (
+            {"initial_action_std": 0.02, "target_entropy_per_action": -2.5, "actor_delay": 0},
+            {"gait": UNFILTERED},
         ),
-        "filter-4hz": ({"initial_action_std": 0.2}, {"gait": FILTERED}),
-        "filter-4hz-std-0.1": ({"initial_action_std": 0.1, "target_entropy_per_action": -0.9}, {"gait": FILTERED}),
-        "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
-        "filter-4hz-warmup-10k": ({"initial_action_std": 0.2, "learning_starts": 10_000}, {"gait": FILTERED}),
-        "filter-4hz-critic-first-10k": ({"initial_action_std": 0.2, "actor_delay": 10_000}, {"gait": FILTERED}),
-        "filter-4hz-last-action-std-0.1": (
-            {"initial_action_std": 0.1, "target_entropy_per_action": -0.9},
+        "filter-4hz": ({"initial_action_std": 0.2, "actor_delay": 0}, {"gait": FILTERED}),
+        "filter-4hz-std-0.1": (
+            {"initial_action_std": 0.1, "target_entropy_per_action": -0.9, "actor_delay": 0},
+            {"gait": FILTERED},
+        ),
+        "filter-4hz-last-action": (
+            {"initial_action_std": 0.2, "actor_delay": 0},
             {"gait": FILTERED, "last_action_observation": True},
         ),
+        "filter-4hz-warmup-10k": (
+            {"initial_action_std": 0.2, "learning_starts": 10_000, "actor_delay": 0},
+            {"gait": FILTERED},
+        ),
+        "filter-4hz-critic-first-10k": ({"initial_action_std": 0.2, "actor_delay": 10_000}, {"gait": FILTERED}),
     },
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment
@@ -76,6 +80,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", default=None, help="candidate names to run")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/ablation"))
+    parser.add_argument("--table-only", action="store_true", help="rewrite the table from the results on disk")
     args = parser.parse_args()
     names = args.only or list(CANDIDATES[args.algo])
     unknown = set(names) - set(CANDIDATES[args.algo])
@@ -84,7 +89,7 @@ def main() -> None:
     seeds = block(HELD_OUT, args.episodes)
     results_path = args.out / f"{args.algo}-ablation.json"
     results: dict[str, dict] = json.loads(results_path.read_text()) if results_path.is_file() else {}
-    for name in names:
+    for name in [] if args.table_only else names:
         hyper, env_over = CANDIDATES[args.algo][name]
         run_dir = args.out / f"{args.algo}-{name}"
         started = time.time()
