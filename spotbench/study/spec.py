@@ -11,6 +11,12 @@ it is evaluated. Two presets:
   episodes an update costs 64 k. SAC, at one gradient step per env step (~55 steps/s on one core),
   is what bounds the budget. (With 8 directions instead, ARS's updates were mostly noise: its return
   fell from 25 to -31 over 9 updates.)
+
+Evaluation episodes: the open-loop gait's 10 s return varies by about 45 between flat-ground seeds
+(more on rough ground), so a learning-curve point of 10 episodes has a standard error near 14 and
+the paper preset's final evaluations (20 episodes, the same seeds for every policy, so differences
+pair) resolve gains of about 20; the quick preset halves both to stay within its 30 minutes. The
+paired held-out checks of scripts/learning_check.py use 16 (flat) and 40 (rough) episodes.
 """
 
 from __future__ import annotations
@@ -92,7 +98,7 @@ PRESETS: dict[str, StudySpec] = {
         steps=PAPER_TOTAL_STEPS,
         horizon=500,
         eval_points=20,
-        curve_episodes=5,
+        curve_episodes=10,
         final_episodes=20,
     ),
     "quick": StudySpec(
@@ -104,8 +110,8 @@ PRESETS: dict[str, StudySpec] = {
         steps=30_000,
         horizon=200,
         eval_points=6,
-        curve_episodes=3,
-        final_episodes=5,
+        curve_episodes=5,
+        final_episodes=10,
         workers=1,
     ),
 }
