@@ -55,8 +55,9 @@ def gait_config(values: dict[str, Any]) -> GaitConfig:
             f"{SPEC_FILE}: gait parameters {unknown} are unknown to this spotbench; "
             "export and robot need the same version"
         )
+    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     try:
-        return GaitConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+        return GaitConfig(**kwargs)
     except (TypeError, ValueError) as exc:
         raise ExportError(f"{SPEC_FILE}: bad gait parameters: {exc}") from None
 
