@@ -350,7 +350,7 @@ def _stability(data: StudyData, out: Path) -> list[str]:
     return [
         "## Stability: foot slip and falls (paper Figure 3)",
         "",
-        "Foot slip in m/s (horizontal speed of the feet in ground contact); "
+        "Foot slip in m/s (tangential speed of the contact points of feet pressing on the ground); "
         "fall rate as the fraction of evaluation episodes that ended in a fall.",
         "",
         "![slip and falls](fig3_slip_fall.png)",
