@@ -35,7 +35,13 @@ SCENARIO, HORIZON = "flat-contact", 50
 SMALL = {
     "ars": ({"n_delta": 4, "n_top": 2}, 800),
     "sac": (
-        {"learning_starts": 200, "buffer_size": 5000, "checkpoint_every": 100_000, "normalize_observations": False},
+        {
+            "learning_starts": 200,
+            "buffer_size": 5000,
+            "checkpoint_every": 100_000,
+            "normalize_observations": False,
+            "actor_delay": 0,  # an actor that moves, so that its exported weights matter
+        },
         400,
     ),
     "ppo": ({"rollout_length": 512, "batch_size": 128}, 1024),

@@ -266,3 +266,37 @@ def test_table1_arrives_in_the_objects_that_train():
             assert model.get_vec_normalize_env() is not None, "every algorithm sees normalized observations"
         finally:
             env.close()
+
+
+def test_sacs_actor_waits_for_its_critic():
+    """DelayedActorSAC: during the first actor_delay gradient steps the critic learns and the
+    actor (and entropy coefficient) do not move; with no delay the actor moves at once."""
+    import torch
+
+    from spotbench.train.runner import TrainSpec, _build
+
+    moved = {}
+    for delay in (10_000, 0):
+        spec = TrainSpec.create(
+            "sac",
+            "flat-contact",
+            0,
+            1000,
+            horizon=50,
+            hyperparams={"learning_starts": 100, "buffer_size": 2000, "actor_delay": delay},
+        )
+        model, env = _build(spec, spec.config, None)
+        try:
+            actor = [p.detach().clone() for p in model.actor.parameters()]
+            critic = [p.detach().clone() for p in model.critic.parameters()]
+            alpha = float(model.log_ent_coef.detach())
+            model.learn(300)
+            moved[delay] = (
+                any(not torch.equal(a, b) for a, b in zip(actor, model.actor.parameters())),
+                any(not torch.equal(a, b) for a, b in zip(critic, model.critic.parameters())),
+                float(model.log_ent_coef.detach()) != alpha,
+            )
+        finally:
+            env.close()
+    assert moved[10_000] == (False, True, False)
+    assert moved[0] == (True, True, True)
