@@ -13,6 +13,7 @@ non-finite value raises ValueError naming its index.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,12 +109,17 @@ def has_fallen(state: RobotState, metrics: dict[str, float], t: TerminationConfi
     return bool(state.body_contact or tilted or metrics["height"] < t.min_height)
 
 
+@functools.cache
+def _joint_bounds(margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The joint limits widened by the termination margin, computed once per margin."""
+    return spec.JOINT_LIMITS_LOWER - margin, spec.JOINT_LIMITS_UPPER + margin
+
+
 def joint_limit_violated(state: RobotState, t: TerminationConfig) -> bool:
     """A joint more than the margin past its limit."""
+    lower, upper = _joint_bounds(t.joint_margin)
     q = state.joint_angles
-    return bool(
-        np.any(q < spec.JOINT_LIMITS_LOWER - t.joint_margin) or np.any(q > spec.JOINT_LIMITS_UPPER + t.joint_margin)
-    )
+    return bool(np.any(q < lower) or np.any(q > upper))
 
 
 def _info(terms: dict[str, float], metrics: dict[str, float], fell: bool, joint_violation: bool) -> dict[str, Any]:

@@ -115,18 +115,6 @@ def print_evaluation(path: Path) -> None:
         f"{data['policy']} on {condition_name(data['terrain'], data['sensing'], data['randomize'])}: "
         f"{s['episodes']} episodes -> {path}"
     )
-    for key in (
-        "return_mean",
-        "return_std",
-        "mean_forward_velocity",
-        "distance",
-        "energy",
-        "mech_energy",
-        "cost_of_transport",
-        "smoothness",
-        "posture",
-        "slip",
-        "fall_rate",
-        "survival_time",
-    ):
-        print(f"  {key:22} {s[key]:10.4g}")
+    for key, value in s.items():
+        if key != "episodes":
+            print(f"  {key:22} {value:10.4g}")

@@ -1,8 +1,8 @@
 """The one import of PyBullet in spotbench, without its build banner on stderr."""
 
-from spotbench.sim.quiet import silent_stdout
+from spotbench.sim.quiet import silenced
 
-with silent_stdout(fd=2):
+with silenced(fd=2):
     import pybullet as pb
     from pybullet_utils import bullet_client
 

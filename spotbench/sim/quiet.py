@@ -12,7 +12,7 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def silent_stdout(fd: int = 1) -> Iterator[None]:
+def silenced(fd: int = 1) -> Iterator[None]:
     """Point file descriptor `fd` (stdout by default) at /dev/null while the block runs."""
     (sys.stdout if fd == 1 else sys.stderr).flush()
     try:

@@ -19,7 +19,7 @@ from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH
 from spotbench.sim.bullet import bullet_client, pb
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
-from spotbench.sim.quiet import silent_stdout
+from spotbench.sim.quiet import silenced
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
 from spotbench.sim.terrain import Terrain
@@ -75,7 +75,7 @@ class World:
     """The simulated robot on its ground, in its own PyBullet client."""
 
     def __init__(self, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False) -> None:
-        with silent_stdout():
+        with silenced():
             self.bullet = bullet_client.BulletClient(pb.GUI if gui else pb.DIRECT)
         self.client = self.bullet._client
         self.physics = physics

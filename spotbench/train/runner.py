@@ -409,35 +409,17 @@ def train(
     total_steps: int,
     out_dir: Path,
     *,
-    workers: int | None = None,
-    eval_every: int | None = None,
-    eval_episodes: int = 5,
-    horizon: int | None = None,
-    hyperparams: dict[str, Any] | None = None,
-    env_overrides: dict[str, Any] | None = None,
     resume: bool = False,
     force: bool = False,
     tensorboard: bool = False,
-    threads: int = 1,
-    device: str = "cpu",
     progress: bool = True,
+    **options: Any,
 ) -> Path:
     """Train `algo` in `scenario_id` ('flat-contact', 'rough-no-contact', ...) for `total_steps`
-    environment steps into `out_dir`, or continue it with `resume`. Returns the run directory."""
-    spec = TrainSpec.create(
-        algo,
-        scenario_id,
-        seed,
-        total_steps,
-        workers=workers,
-        eval_every=eval_every,
-        eval_episodes=eval_episodes,
-        horizon=horizon,
-        hyperparams=hyperparams,
-        env_overrides=env_overrides,
-        threads=threads,
-        device=device,
-    )
+    environment steps into `out_dir`, or continue it with `resume`. `options` are
+    TrainSpec.create's keywords (workers, eval_every, eval_episodes, horizon, hyperparams,
+    env_overrides, threads, device). Returns the run directory."""
+    spec = TrainSpec.create(algo, scenario_id, seed, total_steps, **options)
     return run_training(spec, Path(out_dir), resume=resume, force=force, tensorboard=tensorboard, progress=progress)
 
 
