@@ -15,6 +15,7 @@ import json
 import shlex
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,9 @@ from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.evaluate.paired import open_loop_returns, paired_comparison
 from spotbench.gait.bezier import GaitConfig
 from spotbench.seeds import HELD_OUT, block
+from spotbench.train.hyperparams import params_for
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import train
+from spotbench.train.runner import json_round_trip, train
 
 SCENARIO = "flat-contact"
 TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}
@@ -33,6 +35,16 @@ UNFILTERED = GaitConfig(action_filter_hz=0.0)
 """The paper's environment: actions reach the gait unfiltered."""
 FILTERED = GaitConfig(action_filter_hz=4.0)
 """The default since this ablation."""
+PLAIN_SAC = {
+    "actor_delay": 0,
+    "n_steps": 1,
+    "actor_learning_rate": None,
+    "temporal_smoothness": 0.0,
+    "spatial_smoothness": 0.0,
+}
+"""SB3's SAC update, before spotbench.train.sac's changes."""
+DELAYED = {**PLAIN_SAC, "actor_delay": 10_000}
+"""Only the actor's delay."""
 CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
     "ppo": {
         "table1": (TABLE1, {"gait": UNFILTERED}),
@@ -46,26 +58,37 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
         "filter-4hz-last-action": ({"initial_action_std": 0.2}, {"gait": FILTERED, "last_action_observation": True}),
     },
     "sac": {
-        "table1": ({**TABLE1, "actor_delay": 0}, {"gait": UNFILTERED}),
-        "obs-norm": ({"initial_action_std": 0.2, "actor_delay": 0}, {"gait": UNFILTERED}),
+        "table1": ({**TABLE1, **PLAIN_SAC}, {"gait": UNFILTERED}),
+        "obs-norm": ({"initial_action_std": 0.2, **PLAIN_SAC}, {"gait": UNFILTERED}),
         "low-std": (
-            {"initial_action_std": 0.02, "target_entropy_per_action": -2.5, "actor_delay": 0},
+            {"initial_action_std": 0.02, "target_entropy_per_action": -2.5, **PLAIN_SAC},
             {"gait": UNFILTERED},
         ),
-        "filter-4hz": ({"initial_action_std": 0.2, "actor_delay": 0}, {"gait": FILTERED}),
+        "filter-4hz": ({"initial_action_std": 0.2, **PLAIN_SAC}, {"gait": FILTERED}),
         "filter-4hz-std-0.1": (
-            {"initial_action_std": 0.1, "target_entropy_per_action": -0.9, "actor_delay": 0},
+            {"initial_action_std": 0.1, "target_entropy_per_action": -0.9, **PLAIN_SAC},
             {"gait": FILTERED},
         ),
         "filter-4hz-last-action": (
-            {"initial_action_std": 0.2, "actor_delay": 0},
+            {"initial_action_std": 0.2, **PLAIN_SAC},
             {"gait": FILTERED, "last_action_observation": True},
         ),
         "filter-4hz-warmup-10k": (
-            {"initial_action_std": 0.2, "learning_starts": 10_000, "actor_delay": 0},
+            {"initial_action_std": 0.2, "learning_starts": 10_000, **PLAIN_SAC},
             {"gait": FILTERED},
         ),
-        "filter-4hz-critic-first-10k": ({"initial_action_std": 0.2, "actor_delay": 10_000}, {"gait": FILTERED}),
+        "filter-4hz-critic-first-10k": ({**PLAIN_SAC, "actor_delay": 10_000}, {"gait": FILTERED}),
+        "caps-1": ({**DELAYED, "temporal_smoothness": 1.0, "spatial_smoothness": 1.0}, {"gait": FILTERED}),
+        "caps-10": ({**DELAYED, "temporal_smoothness": 10.0, "spatial_smoothness": 10.0}, {"gait": FILTERED}),
+        "caps-10-nstep-5": (
+            {**DELAYED, "n_steps": 5, "temporal_smoothness": 10.0, "spatial_smoothness": 10.0},
+            {"gait": FILTERED},
+        ),
+        "nstep-5": ({**DELAYED, "n_steps": 5}, {"gait": FILTERED}),
+        "caps-10-actor-lr-3e-5": (
+            {**DELAYED, "actor_learning_rate": 3e-5, "temporal_smoothness": 10.0, "spatial_smoothness": 10.0},
+            {"gait": FILTERED},
+        ),
     },
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment
@@ -79,6 +102,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=12, help="held-out paired evaluation episodes")
     parser.add_argument("--only", nargs="+", default=None, help="candidate names to run")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: 2 for SAC, else 1)")
     parser.add_argument("--out", type=Path, default=Path("runs/ablation"))
     parser.add_argument("--table-only", action="store_true", help="rewrite the table from the results on disk")
     args = parser.parse_args()
@@ -105,7 +129,7 @@ def main() -> None:
             eval_every=args.steps // 5,
             resume=True,
             progress=False,
-            threads=2 if args.algo == "sac" else 1,
+            threads=args.threads or (2 if args.algo == "sac" else 1),
         )
         env = SpotMicroEnv(config=env_config_for(SCENARIO, **env_over))
         try:
@@ -113,7 +137,7 @@ def main() -> None:
         finally:
             env.close()
         results[name] = {
-            "hyperparams": hyper,
+            "hyperparams": json.loads((run_dir / "config.json").read_text())["hyperparams"],
             "env": {k: (f"{v}" if k == "gait" else v) for k, v in env_over.items()},
             "seconds": time.time() - started,
             **result.as_dict(),
@@ -131,13 +155,16 @@ def main() -> None:
         f"Produced by `{command}`. Gain: policy return minus open-loop return, paired per seed; learned: gain > 2 SE.",
         "",
         (
-            "| candidate | settings | open loop | policy | gain | 2 SE | learned | falls | mean abs(a) "
+            "| candidate | settings (where they differ from today's defaults) | open loop | policy | gain | 2 SE "
+            "| learned | falls | mean abs(a) "
             "| at bounds | step change |"
         ),
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    defaults = json_round_trip(asdict(params_for(args.algo)))
     for name, r in results.items():
-        settings = ", ".join(f"{k}={v}" for k, v in {**r["hyperparams"], **r["env"]}.items()) or "defaults"
+        changed = {k: v for k, v in r["hyperparams"].items() if defaults.get(k) != v}
+        settings = ", ".join(f"{k}={v}" for k, v in {**changed, **r["env"]}.items())
         for gait in (FILTERED, UNFILTERED):
             settings = settings.replace(f"gait={gait}", f"action filter {gait.action_filter_hz:g} Hz")
         lines.append(

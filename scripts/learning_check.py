@@ -42,6 +42,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/learning_check"))
     parser.add_argument("--only", nargs="+", choices=list(CHECKS), default=list(CHECKS))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: 2 for SAC, else 1)")
     parser.add_argument(
         "--budget", action="append", default=[], metavar="CHECK=STEPS", help="a smaller budget for a check"
     )
@@ -68,7 +69,7 @@ def main() -> None:
             workers=args.workers,
             eval_every=budget // 10,
             eval_episodes=10,
-            threads=2 if algo == "sac" else 1,
+            threads=args.threads or (2 if algo == "sac" else 1),
             resume=True,
             progress=False,
         )

@@ -261,6 +261,7 @@ def test_table1_arrives_in_the_objects_that_train():
                 assert (model.tau, model.batch_size, model.buffer_size, model.gamma) == (0.01, 256, 1_000_000, 0.99)
                 assert float(model.actor.log_std.bias.exp().mean()) == pytest.approx(spec.params.initial_action_std)
                 assert model.target_entropy == pytest.approx(spec.params.target_entropy_per_action * 14)
+                assert type(model.replay_buffer).__name__ == "NStepReplayBuffer" and model.n_steps == 5
             else:
                 assert (model.n_delta, model.n_top, model.delta_std_schedule(1.0)) == (64, 32, 0.02)
             assert model.get_vec_normalize_env() is not None, "every algorithm sees normalized observations"
@@ -269,7 +270,7 @@ def test_table1_arrives_in_the_objects_that_train():
 
 
 def test_sacs_actor_waits_for_its_critic():
-    """DelayedActorSAC: during the first actor_delay gradient steps the critic learns and the
+    """SmoothSAC: during the first actor_delay gradient steps the critic learns and the
     actor (and entropy coefficient) do not move; with no delay the actor moves at once."""
     import torch
 
@@ -300,3 +301,36 @@ def test_sacs_actor_waits_for_its_critic():
             env.close()
     assert moved[10_000] == (False, True, False)
     assert moved[0] == (True, True, True)
+
+
+def test_sacs_smoothness_terms_make_the_deterministic_actor_smoother():
+    """CAPS (spotbench.train.sac): with the temporal and spatial terms on, the deterministic
+    actor's action changes less between consecutive replayed states than without them, from the
+    same seed and data; the actor keeps its own learning rate, the critic Table 1's."""
+    import torch
+
+    from spotbench.train.runner import TrainSpec, _build
+
+    jitter = {}
+    for weight in (0.0, 30.0):
+        hyper = {
+            "learning_starts": 100,
+            "buffer_size": 2000,
+            "actor_delay": 0,
+            "actor_learning_rate": 1e-3,
+            "temporal_smoothness": weight,
+            "spatial_smoothness": weight,
+        }
+        spec = TrainSpec.create("sac", "flat-contact", 0, 1000, horizon=50, hyperparams=hyper)
+        model, env = _build(spec, spec.config, None)
+        try:
+            model.learn(500)
+            assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)
+            assert model.critic.optimizer.param_groups[0]["lr"] == pytest.approx(spec.params.learning_rate)
+            data = model.replay_buffer.sample(400, env=model._vec_normalize_env)
+            with torch.no_grad():
+                change = model._mean_action(data.observations) - model._mean_action(data.next_observations)
+            jitter[weight] = float(change.pow(2).sum(1).mean())
+        finally:
+            env.close()
+    assert jitter[30.0] < 0.5 * jitter[0.0]

@@ -14,6 +14,8 @@ Where Table 1 cannot be followed as written, the deviation is stated here:
 - Observation normalization (the running mean/std filter) for SAC and PPO too: Table 1 lists it
   for ARS only, but identical conditions mean identical inputs. Reward normalization stays ARS's
   alone (PPO's `normalize_rewards` option exists; scripts/ablation.py measured it: no gain).
+- SAC's update differs from SB3's in three stated ways (SACParams: actor_delay, n_steps and the
+  CAPS smoothness terms), each with the measurement behind it; together they make SAC learn here.
 - SAC's update ratio is not in Table 1: one gradient step per environment step (SB3's default,
   and the original SAC's), learning from the first 1000 steps of random actions.
 - SAC's and PPO's initial action standard deviation is not in Table 1: 0.2 for both instead of
@@ -67,7 +69,28 @@ class SACParams:
     """Not in Table 1: gradient steps for which only the critic learns (spotbench.train.sac).
     scripts/ablation.py, 40 k steps, 12 held-out seeds, action filter on: plain SAC ends 438 below
     the open-loop gait (its deterministic actions jump by 0.40 a step), with the actor held for
-    the first 10 k steps 154 below. Neither learns within that budget; this one collapses less."""
+    the first 10 k steps 154 below. Neither learns alone; this one collapses less."""
+    n_steps: int = 5
+    """Not in Table 1: the critic's target sums 5 rewards before it bootstraps (SB3's n-step
+    replay; 1 is SAC's one-step target). An action reaches the servos through the 4 Hz filter
+    (time constant 2 steps) and the servos' lag, and the observation shows neither, so a one-step
+    target leaves the action's effect to a next-state value that cannot see it. 5 steps (100 ms)
+    span both lags. Measured with the other changes here, 40 k steps: 1 step ends 120 below the
+    gait, 5 steps 40 above it (2 SE 20.5), the first SAC here that learns."""
+    actor_learning_rate: float | None = None
+    """Not in Table 1 (which gives one rate for both): the actor's own rate; None (the default)
+    uses learning_rate. An option for the ablation: a 10x slower actor (3e-5) delayed the decline
+    of one-step SAC with CAPS but did not stop it (return 204, then 179 against 236 at 20 k and 40 k)."""
+    temporal_smoothness: float = 10.0
+    """Not in Table 1: CAPS's weight on the squared change of the deterministic action between
+    consecutive states (spotbench.train.sac). Without it SAC's deterministic actions jump by 0.20 a
+    step, a closed-loop oscillation the critic cannot see; with weights 10 by 0.02 to 0.04 (weight 1
+    collapsed by 24 k steps)."""
+    spatial_smoothness: float = 10.0
+    """Not in Table 1: CAPS's weight on the squared change of the deterministic action under a
+    perturbation of the observation of std spatial_sigma (normalized units)."""
+    spatial_sigma: float = 0.1
+    """The spatial term's perturbation: 0.1 standard deviations of each observation value."""
     train_freq: int = 1
     """Env steps between update phases; with gradient_steps the same, one update per env step."""
     target_entropy_per_action: float = -1.0

@@ -21,9 +21,9 @@ NORMALIZER_FILE = "vecnormalize.pkl"
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     from sb3_contrib import ARS
 
-    from spotbench.train.sac import DelayedActorSAC
+    from spotbench.train.sac import SmoothSAC
 
-    return {"ars": ARS, "sac": DelayedActorSAC, "ppo": PPO}[algo]
+    return {"ars": ARS, "sac": SmoothSAC, "ppo": PPO}[algo]
 
 
 def policy_from_model(model: BaseAlgorithm, normalizer: VecNormalize | None = None) -> Policy:

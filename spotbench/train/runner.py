@@ -106,9 +106,9 @@ def _build_ars(p: ARSParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
 
 
 def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorithm:
-    from spotbench.train.sac import DelayedActorSAC
+    from spotbench.train.sac import SmoothSAC
 
-    model = DelayedActorSAC(
+    model = SmoothSAC(
         "MlpPolicy",
         env,
         learning_rate=p.learning_rate,
@@ -120,6 +120,11 @@ def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
         gradient_steps=p.gradient_steps,
         train_freq=p.train_freq,
         actor_delay=p.actor_delay,
+        actor_learning_rate=p.actor_learning_rate,
+        n_steps=p.n_steps,
+        temporal_smoothness=p.temporal_smoothness,
+        spatial_smoothness=p.spatial_smoothness,
+        spatial_sigma=p.spatial_sigma,
         ent_coef=f"auto_{p.initial_entropy_coefficient}",
         target_entropy=p.target_entropy_per_action * int(np.prod(env.action_space.shape)),
         policy_kwargs={"net_arch": list(p.net_arch)},
