@@ -38,7 +38,7 @@ import torch
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
 from spotbench.train import runner
-from spotbench.train.hyperparams import params_for
+from spotbench.train.hyperparams import SACParams, params_for
 
 SCENARIO = "flat-contact"
 
@@ -79,9 +79,13 @@ def _envs(n_envs: int) -> Iterator[None]:
 
 def build(candidate: Candidate, seed: int = 0):  # noqa: ANN201 (an SB3 SAC and its VecEnv)
     """The study's SAC (runner._build), with the candidate's collection schedule."""
-    params = params_for("sac", {"gradient_steps": candidate.gradient_steps})
+    spec = runner.TrainSpec.create(
+        "sac", SCENARIO, seed, 1_000_000, hyperparams={"gradient_steps": candidate.gradient_steps}
+    )
+    params = spec.params
+    assert isinstance(params, SACParams)
     with _envs(candidate.n_envs):
-        model, env = runner._build("sac", params, runner.env_config_for(SCENARIO), seed, 1, None)
+        model, env = runner._build(spec, spec.config, None)
     model.train_freq = TrainFreq(candidate.train_freq, TrainFrequencyUnit.STEP)
     return model, env, params
 
