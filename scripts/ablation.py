@@ -77,7 +77,7 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
             {"initial_action_std": 0.2, "learning_starts": 10_000, **PLAIN_SAC},
             {"gait": FILTERED},
         ),
-        "filter-4hz-critic-first-10k": ({**PLAIN_SAC, "actor_delay": 10_000}, {"gait": FILTERED}),
+        "filter-4hz-critic-first-10k": (DELAYED, {"gait": FILTERED}),
         "caps-1": ({**DELAYED, "temporal_smoothness": 1.0, "spatial_smoothness": 1.0}, {"gait": FILTERED}),
         "caps-10": ({**DELAYED, "temporal_smoothness": 10.0, "spatial_smoothness": 10.0}, {"gait": FILTERED}),
         "caps-10-nstep-5": (
