@@ -57,9 +57,24 @@ def _write_eval(folder: Path, condition: str, summary: dict[str, float]) -> None
     (folder / "eval" / f"{condition}.json").write_text(json.dumps(record, indent=2))
 
 
-def make_study(root: Path, seeds: int = 3, summary=_summary) -> Path:
+COMMIT = {"sha": "0123456789abcdef0123456789abcdef01234567", "dirty": False}
+
+
+def one_code(algo: str, seed: int) -> dict | None:
+    """What config.json records of a run made by one code (train/fingerprint.py's keys)."""
+    return {"commit": COMMIT, "fingerprint": {"env": "e" * 16, "trainer": None if algo == "open-loop" else algo * 5}}
+
+
+def _curve(algo: str, seed: int) -> list[float]:
+    return [RETURNS[algo] * k / 3 + seed for k in range(1, 4)]
+
+
+def make_study(
+    root: Path, seeds: int = 3, summary=_summary, provenance=one_code, curve=_curve, spec_changes=None
+) -> Path:
     """A finished flat-contact study of ARS, SAC and PPO: study.json, timing.json, every run's
-    status, learning curve and evaluations, and the open-loop gait's evaluations."""
+    config.json (its commit and fingerprints from `provenance`; none when it gives None), status,
+    learning curve and evaluations, and the open-loop gait's evaluations."""
     spec = {
         "preset": "quick",
         "algos": list(ALGOS),
@@ -73,25 +88,38 @@ def make_study(root: Path, seeds: int = 3, summary=_summary) -> Path:
         "final_episodes": 5,
         "workers": 1,
         "hyperparams": {},
+        **(spec_changes or {}),
     }
     root.mkdir(parents=True)
     (root / "study.json").write_text(json.dumps(spec, indent=2))
     (root / "timing.json").write_text(json.dumps({"sessions": [{"wall_s": 1409.9, "cores": 2}]}))
     for condition in CONDITIONS:
         _write_eval(root / "open-loop" / "flat-contact", condition, _summary("open-loop", 0, condition))
+    if provenance("open-loop", 0) is not None:
+        record = {"algo": "open-loop", "scenario": "flat-contact", **provenance("open-loop", 0)}
+        (root / "open-loop" / "flat-contact" / "config.json").write_text(json.dumps(record))
     for algo in ALGOS:
         for seed in range(seeds):
             run = root / "runs" / algo / "flat-contact" / f"seed{seed}"
             run.mkdir(parents=True)
             (run / "status.json").write_text(json.dumps({"state": "finished", "env_steps": 30_000, "wall_s": 300.0}))
-            curve = ["env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return"]
-            curve += [f"{k * 10_000},{k * 100.0},{RETURNS[algo] * k / 3 + seed},1.5,1.0,0,29.7" for k in range(1, 4)]
-            (run / "learning_curve.csv").write_text("\n".join(curve) + "\n")
+            if provenance(algo, seed) is not None:
+                record = {"algo": algo, "scenario": "flat-contact", "seed": seed, **provenance(algo, seed)}
+                (run / "config.json").write_text(json.dumps(record))
+            rows = ["env_steps,wall_s,return_mean,return_std,distance_mean,fall_rate,baseline_return"]
+            rows += [f"{k * 10_000},{k * 100.0},{v},1.5,1.0,0,29.7" for k, v in enumerate(curve(algo, seed), start=1)]
+            (run / "learning_curve.csv").write_text("\n".join(rows) + "\n")
             for condition in CONDITIONS:
                 values = summary(algo, seed, condition)
                 if values is not None:
                     _write_eval(run, condition, values)
     return root
+
+
+def _final_row(text: str, policy: str) -> str:
+    """The policy's row of the first final-performance table."""
+    section = text.split("## Final performance", 1)[1]
+    return next(line for line in section.splitlines() if line.startswith(f"| {policy} |"))
 
 
 def _report(study: Path) -> str:
@@ -103,11 +131,15 @@ def _report(study: Path) -> str:
 def test_report_has_every_section_with_units_and_numbers_for_people(tmp_path):
     text = _report(make_study(tmp_path / "study"))
     report = tmp_path / "study" / "report"
-    for fig in ("fig2_learning_curves.png", "fig3_slip_fall.png", "fig4_energy_smoothness.png", "fig5_terrain.png"):
+    figs = ("fig2_learning_curves.png", "fig3_slip_fall.png", "fig4_energy_smoothness.png", "fig5_terrain.png")
+    for fig in (*figs, "fig_seeds.png"):
         assert (report / fig).stat().st_size > 10_000 and f"]({fig})" in text
     for heading in (
         "Set-up",
+        "One code: commits and fingerprints",
         "Learning curves",
+        "Budget: still improving",
+        "Per seed",
         "Final performance",
         "Probability of improvement",
         "foot slip and falls",
@@ -145,7 +177,7 @@ def test_infinite_cost_of_transport_is_ranked_not_dropped(tmp_path):
         return s
 
     text = _report(make_study(tmp_path / "study", summary=standing_sac))
-    sac_row = next(line for line in text.splitlines() if line.startswith("| SAC |"))
+    sac_row = _final_row(text, "SAC")
     assert "| ∞ [2.70, ∞] |" in sac_row  # IQM of (inf, inf, 2.7) over 3 runs trims nothing
     assert "no data" not in sac_row
 
@@ -159,7 +191,7 @@ def test_a_metric_without_data_is_named_in_words(tmp_path):
 
     text = _report(make_study(tmp_path / "study", summary=old_ppo))
     assert "mech. energy of PPO in flat-contact" in text
-    assert "| PPO |" in text and "no data" in next(line for line in text.splitlines() if line.startswith("| PPO |"))
+    assert "no data" in _final_row(text, "PPO")
 
 
 @pytest.mark.parametrize(
@@ -317,3 +349,114 @@ def test_a_run_below_the_open_loop_gait_is_called_a_budget_too_small_in_words():
     assert "too few" in below and "SAC" in below and "30,000" in below
     assert "improves" in against_open_loop("ars", Estimate(50.0, 40.0, 60.0), 30.0, 30_000)
     assert "not distinguishable" in against_open_loop("ppo", Estimate(31.0, 20.0, 45.0), 30.0, 30_000)
+
+
+# --- one code, budget, outliers ---------------------------------------------------------------
+def _other_trainer_for_sac_seed_1(algo, seed):
+    record = one_code(algo, seed)
+    if (algo, seed) == ("sac", 1):
+        record["fingerprint"]["trainer"] = "another-trainer1"
+    return record
+
+
+def _other_env_for_ppo_seed_2(algo, seed):
+    record = one_code(algo, seed)
+    if (algo, seed) == ("ppo", 2):
+        record["fingerprint"]["env"] = "f" * 16
+    return record
+
+
+@pytest.mark.parametrize(
+    "provenance,reason,account",
+    [
+        (
+            _other_trainer_for_sac_seed_1,
+            "the runs of SAC have 2 different trainer fingerprints",
+            "The runs of SAC do NOT share one trainer fingerprint: "
+            "`sacsacsacsacsac`: SAC flat-contact seeds 0, 2, 3, 4; `another-trainer1`: SAC flat-contact seed 1.",
+        ),
+        (
+            _other_env_for_ppo_seed_2,
+            "the runs have 2 different env fingerprints",
+            "The runs do NOT share one env fingerprint: `eeeeeeeeeeeeeeee`: ARS flat-contact seeds 0, 1, 2, 3, 4; "
+            "open-loop gait flat-contact; PPO flat-contact seeds 0, 1, 3, 4; SAC flat-contact seeds 0, 1, 2, 3, 4; "
+            "`ffffffffffffffff`: PPO flat-contact seed 2.",
+        ),
+        (
+            lambda algo, seed: None,  # a study made before runs recorded their code
+            "ARS flat-contact seeds 0, 1, 2, 3, 4; PPO flat-contact seeds 0, 1, 2, 3, 4; "
+            "SAC flat-contact seeds 0, 1, 2, 3, 4 record no env fingerprint",
+            "Without an env fingerprint (made before spotbench recorded one):",
+        ),
+    ],
+)
+def test_runs_of_another_code_get_no_verdict(tmp_path, provenance, reason, account):
+    study = make_study(tmp_path / "study", seeds=5, provenance=provenance)
+    data = load_study(study)
+    for claim in CLAIMS:
+        assert claim_row(data, claim)[3] == f"no verdict: not one code ({reason})"
+    text = _report(study)
+    assert account in text
+    assert f"Not one code ({reason}): comparisons across those runs get no verdict." in text
+
+
+def test_one_code_is_said_and_commits_are_listed_without_blocking_verdicts(tmp_path):
+    def two_commits(algo, seed):
+        record = one_code(algo, seed)
+        if algo == "ppo":
+            record["commit"] = {"sha": "fedcba9876543210fedcba9876543210fedcba98", "dirty": True}
+        return record
+
+    study = make_study(tmp_path / "study", seeds=5, provenance=two_commits)
+    text = _report(study)
+    assert "All 15 runs share one env fingerprint (`eeeeeeeeeeeeeeee`)" in text
+    assert "| PPO | 5 | `eeeeeeeeeeeeeeee` | `ppoppoppoppoppo` | `fedcba9876` with uncommitted changes |" in text
+    assert "| ARS | 5 | `eeeeeeeeeeeeeeee` | `arsarsarsarsars` | `0123456789` |" in text
+    assert "| open-loop gait | 1 | `eeeeeeeeeeeeeeee` | — (no training) | `0123456789` |" in text
+    assert claim_row(load_study(study), CLAIMS[0])[3] == "supported"
+
+
+def test_the_budget_says_which_algorithms_were_still_improving(tmp_path):
+    def curve(algo, seed):
+        noise = 0.3 * (-1) ** seed
+        return {
+            "ars": [35.0, 35.0 + noise, 35.0 - noise],  # flat: levelled off
+            "sac": [0.0, 10.0, 20.0 + noise],  # +10 at the end, in every seed
+            "ppo": [30.0, 30.0, 20.0 + noise],  # -10
+        }[algo]
+
+    study = make_study(tmp_path / "study", seeds=5, curve=curve, spec_changes={"steps": 300_000})
+    text = _report(study)
+    assert "at this study's budget, 300,000 env steps per run, not the paper's 4,000,000 (7.5 % of it)" in text
+    assert "| ARS | flat-contact | 5 |" in text and "| levelled off |" in text
+    assert "| SAC | flat-contact | 5 | 10.1 ± 0.294 | still improving |" in text
+    assert "| PPO | flat-contact | 5 |" in text and "| declining |" in text
+    row = claim_row(load_study(study), CLAIMS[0])
+    assert row[4] == "could change: SAC still improving (flat-contact), PPO declining (flat-contact)"
+
+
+def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
+    returns = {"ars": [2, 4, 5, 0, 7], "sac": [3, 6, 10, 12, 13], "ppo": [1, 8, 9, 11, 14]}
+
+    def summary(algo, seed, condition):
+        s = _summary(algo, seed, condition)
+        if algo in returns and condition == "flat-contact-randomized":
+            s["return_mean"] = float(returns[algo][seed])
+        return s
+
+    data = load_study(make_study(tmp_path / "study", seeds=5, summary=summary))
+    assert claim_row(data, CLAIMS[0])[3] == (
+        "contradicted; decided by ARS seed 3 (flat-contact): without it, not resolved at this budget and seed count"
+    )
+    assert claim_row(data, CLAIMS[1])[3] == "supported"  # slip: SAC lowest in every seed, whichever is dropped
+
+
+def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
+    text = _report(make_study(tmp_path / "study", seeds=5))
+    tables = re.findall(r"(?:^\|.*\n)+", text, flags=re.M)
+    assert len(tables) == 7  # one code, budget, final performance, per seed, improvement, energy, claims
+    for table in tables:
+        assert "open-loop gait" in table, table
+    assert "| ARS | flat-contact | 35.0 | 36.0 | 37.0 | 38.0 | 39.0 |" in text  # the per-seed table
+    assert "| open-loop gait | flat-contact | 30.0 | 30.0 | 30.0 | 30.0 | 30.0 |" in text
+    assert (tmp_path / "study" / "report" / "fig_seeds.png").stat().st_size > 10_000

@@ -116,3 +116,218 @@ def test_a_study_directory_keeps_its_spec(tmp_path):
     run_study(spec, tmp_path / "s", progress=False)
     with pytest.raises(Exception, match="different spec"):
         run_study(make_spec("quick", **dict(TINY, algos=("ppo",), seeds=1, steps=900)), tmp_path / "s", progress=False)
+
+
+# --- the verdict preset, part of a study now, shareable runs, restarts ---------------------------
+VERDICT_TINY = {
+    "algos": ("ars", "ppo"),
+    "seeds": 1,
+    "steps": 800,
+    "horizon": 40,
+    "eval_points": 2,
+    "curve_episodes": 1,
+    "curve_episodes_by_terrain": {},
+    "final_episodes": 2,
+    "final_episodes_by_terrain": {"rough": 3},
+    "workers": 1,
+    "hyperparams": {"ars": {"n_delta": 2, "n_top": 1}, "ppo": {"rollout_length": 64, "batch_size": 32, "n_epochs": 1}},
+}
+
+
+def test_the_verdict_preset_is_two_scenarios_five_seeds_with_more_episodes_on_rough_ground(tmp_path):
+    from spotbench.study.runner import plan
+    from spotbench.study.spec import PRESETS, VERDICT_SAC_PRECISION, StudySpec
+    from spotbench.train.hyperparams import SACParams
+
+    spec = PRESETS["verdict"]
+    assert spec.scenarios == ["flat-contact", "rough-no-contact"]
+    assert (spec.algos, spec.seeds, spec.steps, spec.horizon, spec.eval_points) == (
+        ("ars", "sac", "ppo"),
+        5,
+        300_000,
+        500,
+        20,
+    )
+    assert spec.shareable
+    if "precision" in SACParams.__dataclass_fields__:  # (until SACParams has a precision, the spec names none)
+        assert spec.hyperparams == {"sac": {"precision": VERDICT_SAC_PRECISION}}
+    assert VERDICT_SAC_PRECISION != "auto"  # every machine that continues the study trains SAC alike
+    jobs = plan(spec, tmp_path)
+    assert len(jobs) == 2 + 3 * 2 * 5
+    by_scenario = {j.scenario: j for j in jobs if j.algo == "sac" and j.seed == 0}
+    assert [(c.terrain, c.randomize, c.episodes) for c in by_scenario["flat-contact"].conditions] == [
+        ("flat", True, 20),
+        ("flat", False, 20),
+        ("rough", True, 80),
+    ]
+    assert [(c.terrain, c.randomize, c.episodes) for c in by_scenario["rough-no-contact"].conditions] == [
+        ("rough", True, 80),
+        ("rough", False, 80),
+        ("flat", True, 20),
+    ]
+    assert (by_scenario["flat-contact"].curve_episodes, by_scenario["rough-no-contact"].curve_episodes) == (10, 20)
+    assert all(j.shareable for j in jobs if j.algo != "open-loop")
+    assert StudySpec.from_dict(json.loads(json.dumps(spec.as_dict()))) == spec
+
+
+def test_a_study_json_written_before_the_verdict_preset_still_loads():
+    from spotbench.study.layout import load_spec
+
+    spec = load_spec(Path(__file__).parent.parent / "docs" / "quick-study")
+    assert spec.scenarios == ["flat-contact", "flat-no-contact"] and not spec.shareable
+    assert spec.final_episodes_on("rough") == spec.final_episodes == 10
+
+
+def test_the_verdict_dry_run_prints_its_plan_and_honours_only(tmp_path, capsys):
+    out = tmp_path / "verdict"
+    assert main(["study", "--preset", "verdict", "--out", str(out), "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert "32 jobs: 2 open-loop references and 30 training runs (3 algorithms x 2 scenarios x 5 seeds)" in text
+    assert "scenarios: flat-contact, rough-no-contact; evaluation episodes per condition: flat 20, rough 80" in text
+    assert "core-hours" in text and "shareable" in text
+    assert main(["study", "--preset", "verdict", "--out", str(out), "--dry-run", "--only", "ars", "ppo"]) == 0
+    text = capsys.readouterr().out
+    assert "22 jobs: 2 open-loop references and 20 training runs (2 algorithms x 2 scenarios x 5 seeds)" in text
+    assert "sac left for a later call: the study's spec is unchanged" in text
+    assert "\nsac " not in text
+    assert not out.exists()
+    assert main(["study", "--preset", "quick", "--algos", "ars", "--out", str(out), "--only", "sac", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--only sac: the study trains ars" in err[0]
+
+
+def _git_would_add(study: Path, tmp_path: Path) -> list[str]:
+    """What `git add` of the study takes, in a repository with this project's own .gitignore."""
+    import shutil
+
+    repo = tmp_path / "repo"
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    shutil.copy(Path(__file__).parent.parent / ".gitignore", repo / ".gitignore")
+    shutil.copytree(study, repo / "docs" / "study")
+    subprocess.run(["git", "-C", str(repo), "add", "docs/study"], check=True)
+    listed = subprocess.run(
+        ["git", "-C", str(repo), "diff", "--cached", "--name-only"], capture_output=True, text=True, check=True
+    )
+    return listed.stdout.split()
+
+
+def test_part_of_a_shareable_study_runs_now_exported_and_pruned(tmp_path):
+    import shutil
+
+    from spotbench.deploy.bundle import read_export
+
+    spec = make_spec("verdict", **VERDICT_TINY)
+    study = tmp_path / "study"
+    run_study(spec, study, progress=False, only=["ars"])
+    assert json.loads((study / "study.json").read_text()) == json.loads(json.dumps(spec.as_dict()))
+    assert not (study / "runs" / "ppo").exists()
+    for sc in ("flat-contact", "rough-no-contact"):
+        run = study / "runs" / "ars" / sc / "seed0"
+        names = {p.name for p in run.iterdir()}
+        assert names == {".lock", "config.json", "baseline.json", "learning_curve.csv", "status.json", "eval", "export"}
+        controller, _ = read_export(run / "export")
+        assert controller["source"]["run"] == f"runs/ars/{sc}/seed0"
+        assert controller["source"]["fingerprint"] == json.loads((run / "config.json").read_text())["fingerprint"]
+        assert (study / "open-loop" / sc / "config.json").is_file()
+    before = _files(study)
+    run_study(spec, study, progress=False, only=["ars"])  # done: nothing retrained or rewritten
+    assert {k: v for k, v in _files(study).items() if k != "timing.json"} == {
+        k: v for k, v in before.items() if k != "timing.json"
+    }
+    text = write_report(study).read_text()  # the pruned runs are reported; PPO's are missing, and said to be
+    assert "Missing (not finished) runs, left out: ppo flat-contact seed 0, ppo rough-no-contact seed 0" in text
+    assert "| ARS | rough-no-contact |" in text
+
+    if shutil.which("git") is not None:
+        run = study / "runs" / "ars" / "flat-contact" / "seed0"
+        (run / "model.zip").write_bytes(b"PK")  # a stray pickle, and a run in progress beside it
+        (study / "runs" / "ppo" / "flat-contact" / "seed0" / "checkpoint").mkdir(parents=True)
+        (study / "runs" / "ppo" / "flat-contact" / "seed0" / "checkpoint" / "state.json").write_text("{}")
+        (study / "runs" / "ppo" / "flat-contact" / "seed0" / ".status.json.12.tmp").write_text("{}")
+        added = _git_would_add(study, tmp_path)
+        assert "docs/study/runs/ars/flat-contact/seed0/export/arrays.npz" in added
+        assert "docs/study/runs/ars/rough-no-contact/seed0/learning_curve.csv" in added
+        assert "docs/study/.gitignore" in added and "docs/study/study.json" in added
+        assert not [p for p in added if p.endswith((".zip", ".pkl", ".lock", ".tmp")) or "/checkpoint/" in p]
+
+
+@pytest.mark.slow
+def test_the_rest_of_a_shareable_study_runs_later_without_touching_what_is_done(tmp_path):
+    from spotbench.study.jobs import is_done
+    from spotbench.study.runner import plan
+    from spotbench.train.runner import train
+
+    spec = make_spec("verdict", **VERDICT_TINY)
+    study = tmp_path / "study"
+    run_study(spec, study, progress=False, only=["ars"])
+    before = _files(study / "runs" / "ars")
+    run_study(spec, study, progress=False, only=["ppo"])
+    assert _files(study / "runs" / "ars") == before  # finished and pruned: never retrained nor rewritten
+    assert all(is_done(job) for job in plan(spec, study))
+    pruned = study / "runs" / "ppo" / "flat-contact" / "seed0"
+    kept = _files(pruned)
+    train(
+        "ppo",
+        "flat-contact",
+        0,
+        800,
+        pruned,
+        resume=True,
+        progress=False,
+        workers=1,
+        eval_every=400,
+        eval_episodes=1,
+        horizon=40,
+        hyperparams=VERDICT_TINY["hyperparams"]["ppo"],
+    )
+    assert _files(pruned) == kept  # a finished run, pruned, is still finished: nothing is retrained
+    assert "| PPO | rough-no-contact |" in write_report(study).read_text()
+
+
+def test_an_interrupted_run_that_cannot_continue_starts_again_from_nothing(tmp_path):
+    from spotbench.study.jobs import execute_job
+    from spotbench.study.runner import plan
+    from spotbench.train.rundir import RunDir
+
+    spec = make_spec("quick", **dict(TINY, algos=("ars",), seeds=1))
+    job = next(j for j in plan(spec, tmp_path / "study") if j.algo == "ars")
+    run = RunDir(job.out_dir)
+    run.path.mkdir(parents=True)
+    (run.config).write_text(json.dumps({"algo": "ars", "note": "another machine's start"}))
+    run.write_curve(
+        [
+            dict.fromkeys(
+                ("env_steps", "wall_s", "return_mean", "return_std", "distance_mean", "fall_rate", "baseline_return"),
+                999_999.0,
+            )
+        ]
+    )
+    (run.status).write_text(json.dumps({"state": "running"}))
+    assert "interrupted run started again: no checkpoint" in execute_job(job)
+    config = json.loads(run.config.read_text())
+    assert "fingerprint" in config and "note" not in config
+    assert all(row["env_steps"] < 999_999 for row in run.curve_rows())
+
+    # Killed after a checkpoint, then the code changed: its checkpoint is not continued either.
+    config["fingerprint"]["env"] = "0" * 16
+    run.config.write_text(json.dumps(config))
+    run.status.write_text(json.dumps({"state": "running"}))
+    assert run.checkpoint_state() is not None
+    assert "interrupted run started again: its checkpoint is of code with another fingerprint" in execute_job(job)
+    assert json.loads(run.config.read_text())["fingerprint"]["env"] != "0" * 16
+    assert run.state() == "finished"
+
+
+def test_a_study_continued_where_the_simulation_differs_says_so(tmp_path):
+    from spotbench.study.runner import fingerprint_warning, plan
+    from spotbench.train.fingerprint import env_fingerprint
+
+    jobs = plan(make_spec("verdict", **VERDICT_TINY), tmp_path / "study")
+    assert fingerprint_warning(jobs) is None  # nothing recorded yet
+    jobs[3].out_dir.mkdir(parents=True)
+    (jobs[3].out_dir / "config.json").write_text(json.dumps({"fingerprint": {"env": env_fingerprint()}}))
+    assert fingerprint_warning(jobs) is None  # recorded by this code
+    jobs[4].out_dir.mkdir(parents=True)
+    (jobs[4].out_dir / "config.json").write_text(json.dumps({"fingerprint": {"env": "0123456789abcdef"}}))
+    warning = fingerprint_warning(jobs)
+    assert warning is not None and f"fingerprint {env_fingerprint()}, 1 of the study's runs 0123456789abcdef" in warning

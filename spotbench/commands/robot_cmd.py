@@ -32,7 +32,7 @@ def register_deploy_check(sub: argparse._SubParsersAction) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from spotbench.commands.export import export_run
+    from spotbench.train.export import export_run
 
     out = export_run(args.run_dir, args.out, force=args.force)
     print(

@@ -25,7 +25,10 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         "--preset",
         choices=tuple(PRESETS),
         default="quick",
-        help="quick (under 30 min on 2 cores) or paper (the full grid)",
+        help=(
+            "quick (under 30 min on 2 cores), verdict (ARS, SAC, PPO x flat-contact and rough-no-contact x 5 seeds "
+            "x 300 k steps, its finished runs exported pickle-free for sharing) or paper (the full grid)"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, help="study directory (rerun with the same one to resume)")
     p.add_argument("--algos", nargs="+", choices=ALGORITHMS, help="algorithms to train (default: the preset's)")
@@ -36,6 +39,18 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         "--steps", type=positive_int, help="env steps per run, the same for every algorithm (default: the preset's)"
     )
     p.add_argument("--workers", type=positive_int, help="environment workers per run (default: the preset's)")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        choices=ALGORITHMS,
+        metavar="ALGO",
+        help=(
+            "run now only the runs of these algorithms (ars, sac, ppo) and the open-loop references, "
+            "leaving the study's spec and its other runs as they are: rerun with the same --out and "
+            "another --only (or none) to run the rest, later or on another machine; the dry run "
+            "counts only these. Unlike --algos, which changes the study itself"
+        ),
+    )
     p.add_argument(
         "--device",
         choices=DEVICES,
@@ -101,29 +116,33 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     # the node that runs it, and the cluster's GPUs by the executor.
     device = resolve_device(args.device) if args.executor == "local" else args.device
     if args.dry_run:
-        print(_plan_text(spec, args.out, device, args.cluster_cpus))
+        print(_plan_text(spec, args.out, device, args.cluster_cpus, args.only))
         return 0
     executor = None
     if args.executor == "ray":
         from spotbench.study.ray_executor import RayExecutor
 
         executor = RayExecutor(args.ray_address)
-    study = run_study(spec, args.out, executor=executor, progress=not args.no_progress, device=device)
+    study = run_study(spec, args.out, executor=executor, progress=not args.no_progress, device=device, only=args.only)
     print(f"study finished: {study}")
     if not args.no_report:
         print(f"report: {write_report(study)}")
     return 0
 
 
-def _plan_text(spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list[int] | None) -> str:
+def _plan_text(
+    spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list[int] | None, only: list[str] | None = None
+) -> str:
     import os
 
     from spotbench.study.estimate import DEFAULT_CLUSTER_CPUS, format_plan, load_rates
-    from spotbench.study.runner import check_spec, local_parallel, plan
+    from spotbench.study.runner import check_only, check_spec, fingerprint_warning, local_parallel, plan, select
 
+    check_only(spec, only)
     check_spec(spec, study_dir)
-    jobs = plan(spec, study_dir, device)
-    return format_plan(
+    jobs = select(plan(spec, study_dir, device), only)
+    warning = fingerprint_warning(jobs)
+    return ("" if warning is None else warning + "\n") + format_plan(
         spec,
         jobs,
         study_dir,
@@ -131,6 +150,7 @@ def _plan_text(spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list
         os.cpu_count() or 1,
         local_parallel(spec),
         cluster_cpus or DEFAULT_CLUSTER_CPUS,
+        only=only,
     )
 
 

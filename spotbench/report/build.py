@@ -17,15 +17,28 @@ from typing import Literal
 
 from spotbench.fileio import atomic_write_text
 from spotbench.report import figures
-from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, tasks
+from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, references, tasks
+from spotbench.report.budget import budget_note, trend
 from spotbench.report.data import StudyData, cross_condition, load_study, own_condition
-from spotbench.report.stats import probability_of_improvement, probability_of_improvement_ci
+from spotbench.report.markdown import table as _table
+from spotbench.report.provenance import code_lines, describe, different_code
+from spotbench.report.stats import (
+    BOOTSTRAP_SAMPLES,
+    iqm_ci,
+    normalized_iqm,
+    probability_of_improvement,
+    probability_of_improvement_ci,
+)
+from spotbench.train.hyperparams import PAPER_TOTAL_STEPS
 
 MIN_SEEDS_FOR_VERDICT = 3
 """Below this many runs per cell a bootstrap over seeds cannot bound anything honestly (with two
 runs every resample is one of three), so no claim is called supported or contradicted."""
 SEEDS_ADVISED = 5
 """rliable's authors ask for at least 5 runs per task before reading much into an interval."""
+LEAVE_ONE_OUT_SAMPLES = 10_000
+"""Bootstrap resamples of each leave-one-out interval (one per run dropped: dozens per claim); the
+2.5 % quantile is then within ~0.16 percentage points of the exact bootstrap's."""
 
 
 @dataclass(frozen=True)
@@ -114,25 +127,30 @@ def _fmt_probability(p: float, low: float, high: float) -> str:
     return "no data" if math.isnan(p) else f"{p:.2f} [{low:.2f}, {high:.2f}]"
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    """A Markdown table; a | inside a cell (|roll|) is escaped so that it does not split the cell."""
-
-    def line(cells: Sequence[str]) -> str:
-        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
-
-    return [line(header), "|---" * len(header) + "|", *(line(r) for r in rows), ""]
-
-
 def _provenance(data: StudyData) -> str:
     spec = data.spec
     overrides = "; ".join(f"{a}: {o}" for a, o in spec.hyperparams.items() if o) or "none"
     return (
         f"preset `{spec.preset}`: {spec.steps:,} env steps per run, {spec.seeds} seeds, scenarios "
         f"{', '.join(data.scenarios)}, "
-        f"{spec.horizon}-step episodes, {spec.final_episodes} evaluation episodes per condition; hyperparameters of "
+        f"{spec.horizon}-step episodes, evaluation episodes per condition: {_episodes(data)}; hyperparameters of "
         "Table 1 "
         f"(with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
     )
+
+
+def _episodes(data: StudyData) -> str:
+    """'20' or '20 on flat ground, 80 on rough': the final evaluations' episodes per condition."""
+    counts = {t: data.spec.final_episodes_on(t) for t in ("flat", "rough")}
+    if len(set(counts.values())) == 1:
+        return str(data.spec.final_episodes)
+    return ", ".join(f"{n} on {t} ground" for t, n in counts.items() if t in _evaluated_terrains(data))
+
+
+def _evaluated_terrains(data: StudyData) -> set[str]:
+    from spotbench.scenarios import evaluation_conditions
+
+    return {terrain for sc in data.scenarios for terrain, _, _ in evaluation_conditions(sc)}
 
 
 def _caption(data: StudyData) -> str:
@@ -172,15 +190,21 @@ def verdict(intervals: Sequence[tuple[float, float]], runs: int) -> str:
     return "not resolved at this budget and seed count"
 
 
-def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], list[list[float]]], str]:
-    """Per algorithm, its runs' scores per scenario in the claim's scope; and a note on the scope."""
+Seeded = list[list[tuple[int, float]]]
+"""Per scenario of a claim's scope, (seed, score) of each run."""
+
+
+def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], Seeded], list[str], Callable[[str], str], str]:
+    """Per algorithm, its runs' (seed, score) per scenario in the claim's scope; the scenarios; the
+    evaluation condition of each; and a note on the scope."""
     rough = [s for s in data.scenarios if s.startswith("rough")]
     scenarios = {
         "flat-contact": [s for s in data.scenarios if s == "flat-contact"],
         "all": data.scenarios,
         "rough": rough,
     }[claim.scope]
-    condition, note = own_condition, ""
+    condition: Callable[[str], str] = own_condition
+    note = ""
     if claim.scope == "rough" and not rough:
         scenarios, condition, note = (
             [s for s in data.scenarios if s.startswith("flat")],
@@ -188,31 +212,101 @@ def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], list[li
             " (ours: flat-trained policies evaluated on rough terrain)",
         )
     if claim.metric is CURVE_RETURN:
-        return (lambda algo: [data.curve_scores(algo, sc) for sc in scenarios]), note
-    return (lambda algo: tasks(data, algo, claim.metric.key, scenarios, condition)), note
+        return (lambda algo: [data.seed_curve_scores(algo, sc) for sc in scenarios]), scenarios, condition, note
+    return (
+        (lambda algo: [data.seed_scores(algo, sc, condition(sc), claim.metric.key) for sc in scenarios]),
+        scenarios,
+        condition,
+        note,
+    )
+
+
+def _values(seeded: Seeded) -> list[list[float]]:
+    return [[v for _, v in task] for task in seeded]
+
+
+def _judge(
+    runs: dict[str, list[list[float]]], best: str, others: Sequence[str], sign: float, samples: int
+) -> tuple[str, list[str]]:
+    """The verdict on `best` against `others` and the probabilities of improvement behind it."""
+    signed = {a: [[sign * v for v in t] for t in r] for a, r in runs.items()}
+    texts, intervals = [], []
+    for other in others:
+        low, high = probability_of_improvement_ci(signed[best], signed[other], samples=samples)
+        p = probability_of_improvement(signed[best], signed[other])
+        texts.append(f"P({best.upper()} better than {other.upper()}) = {_fmt_probability(p, low, high)}")
+        intervals.append((low, high))
+    fewest = min((len(t) for a in (best, *others) for t in runs[a] if t), default=0)
+    return verdict(intervals, fewest), texts
+
+
+def leave_one_out(
+    seeded: dict[str, Seeded], best: str, others: Sequence[str], sign: float, scenarios: Sequence[str], result: str
+) -> str:
+    """Whether a supported or contradicted verdict survives dropping any one run: '' when it
+    does, otherwise which runs decide it ('decided by SAC seed 3 (flat-contact): without it,
+    not resolved ...')."""
+    fewest = min((len(t) for a in (best, *others) for t in seeded[a] if t), default=0)
+    if fewest - 1 < MIN_SEEDS_FOR_VERDICT:
+        return f"; not tested against dropping a run (a cell of {fewest - 1} runs gives no verdict)"
+    deciders: dict[str, list[tuple[str, str, int]]] = {}
+    for algo in (best, *others):
+        for t, task in enumerate(seeded[algo]):
+            for i, (seed, _) in enumerate(task):
+                dropped = {a: _values(r) for a, r in seeded.items()}
+                dropped[algo][t] = [v for j, (_, v) in enumerate(task) if j != i]
+                without, _ = _judge(dropped, best, others, sign, LEAVE_ONE_OUT_SAMPLES)
+                if without != result:
+                    deciders.setdefault(without, []).append((algo, scenarios[t], seed))
+    if not deciders:
+        return ""
+    runs = [key for keys in deciders.values() for key in keys]
+    becomes = " or ".join(deciders)
+    if len(runs) == 1:
+        algo, scenario, seed = runs[0]
+        return f"; decided by {algo.upper()} seed {seed} ({scenario}): without it, {becomes}"
+    return f"; fragile: dropping any one of {len(runs)} runs ({describe(runs)}) makes it {becomes}"
+
+
+def _open_loop_values(data: StudyData, claim: Claim, scenarios: Sequence[str], condition: Callable[[str], str]) -> str:
+    """The open-loop gait's value on the claim's metric in each scenario of its scope."""
+    values = {}
+    for sc in scenarios:
+        if claim.metric is CURVE_RETURN:
+            curves = [run.curve for (_, s, _), run in sorted(data.runs.items()) if s == sc and run.curve]
+            values[sc] = curves[0][0]["baseline_return"] if curves else float("nan")
+        else:
+            values[sc] = data.open_loop_score(sc, condition(sc), claim.metric.key)
+    if len(values) == 1:
+        return f"open-loop gait {fmt(next(iter(values.values())))}"
+    return "open-loop gait " + ", ".join(f"{fmt(v)} ({sc})" for sc, v in values.items())
 
 
 def claim_row(data: StudyData, claim: Claim) -> list[str]:
-    """The claims table's row: the claim, the paper's numbers, ours (IQM per algorithm and the
-    probabilities of improvement) and the verdict."""
-    runs_of, note = _claim_tasks(data, claim)
-    runs = {a: runs_of(a) for a in data.spec.algos}
+    """The claims table's row: the claim, the paper's numbers, ours (IQM per algorithm, the
+    open-loop gait's value and the probabilities of improvement), the verdict (with the runs that
+    decide it, if one run does) and whether a larger budget could change it."""
+    runs_of, scenarios, condition, note = _claim_tasks(data, claim)
+    seeded = {a: runs_of(a) for a in data.spec.algos}
+    runs = {a: _values(r) for a, r in seeded.items()}
     others = [a for a in data.spec.algos if a != claim.best]
     if claim.best not in runs or not others or not any(runs[claim.best]):
-        return [claim.text + note, claim.paper, "not in this study", "not tested"]
+        return [claim.text + note, claim.paper, "not in this study", "not tested", ""]
     sign = -1.0 if claim.metric.lower_better else 1.0
-    signed = {a: [[sign * v for v in t] for t in r] for a, r in runs.items()}
+    result, probabilities = _judge(runs, claim.best, others, sign, BOOTSTRAP_SAMPLES)
     ours = [
-        f"IQM {claim.metric.heading}: " + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())
+        f"IQM {claim.metric.heading}: "
+        + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())
+        + f"; {_open_loop_values(data, claim, scenarios, condition)}",
+        *probabilities,
     ]
-    intervals = []
-    for other in others:
-        p = probability_of_improvement(signed[claim.best], signed[other])
-        low, high = probability_of_improvement_ci(signed[claim.best], signed[other])
-        ours.append(f"P({claim.best.upper()} better than {other.upper()}) = {_fmt_probability(p, low, high)}")
-        intervals.append((low, high))
-    fewest = min((len(t) for a in (claim.best, *others) for t in runs[a] if t), default=0)
-    return [claim.text + note, claim.paper, "; ".join(ours), verdict(intervals, fewest)]
+    budget = budget_note(data, [claim.best, *others], scenarios)
+    reason = different_code(data, [claim.best, *others], scenarios)
+    if reason is not None and result != "no data":
+        result = f"no verdict: not one code ({reason})"
+    elif result in ("supported", "contradicted"):
+        result += leave_one_out(seeded, claim.best, others, sign, scenarios, result)
+    return [claim.text + note, claim.paper, "; ".join(ours), result, budget]
 
 
 # --- sections -----------------------------------------------------------------------------------
@@ -246,9 +340,26 @@ def _setup(data: StudyData, out: Path) -> list[str]:
             "authors "
             f"ask for at least {SEEDS_ADVISED} runs): read them as the spread of what was observed."
         )
+    lines.append(f"- {budget_statement(data)}")
     if data.missing:
         lines.append(f"- Missing (not finished) runs, left out: {', '.join(data.missing)}.")
     return [*lines, ""]
+
+
+def budget_statement(data: StudyData) -> str:
+    """Whose budget the verdicts are at, in one sentence."""
+    steps = data.spec.steps
+    if steps >= PAPER_TOTAL_STEPS:
+        return f"Verdicts at {steps:,} env steps per run, the paper's budget ({PAPER_TOTAL_STEPS:,}) or more."
+    return (
+        f"Every verdict below is at this study's budget, {steps:,} env steps per run, not the paper's "
+        f"{PAPER_TOTAL_STEPS:,} ({100 * steps / PAPER_TOTAL_STEPS:.1f} % of it): an algorithm that was still improving "
+        "when its budget ran out could rank otherwise at 4 M (the budget section says which were)."
+    )
+
+
+def _code(data: StudyData, out: Path) -> list[str]:
+    return code_lines(data)
 
 
 def _learning_curves(data: StudyData, out: Path) -> list[str]:
@@ -256,11 +367,68 @@ def _learning_curves(data: StudyData, out: Path) -> list[str]:
     return [
         "## Learning curves (paper Figure 2)",
         "",
-        "Evaluation return (Σ eq. 5 reward per episode) over environment steps.",
+        "Evaluation return (Σ eq. 5 reward per episode) over environment steps: the IQM over seeds with its 95 % "
+        "bootstrap band, each seed's own curve as a thin line, and the open-loop gait on the same episodes (dashed).",
         "",
         "![learning curves](fig2_learning_curves.png)",
         "",
     ]
+
+
+def _budget(data: StudyData, out: Path) -> list[str]:
+    lines = [
+        f"## Budget: still improving at {data.spec.steps:,} env steps?",
+        "",
+        "Per run, the change of its learning curve from the quarter of its points before last to its last quarter "
+        "(mean evaluation return of each, Σ eq. 5 reward per episode); below, the mean change over seeds ± 2 standard "
+        "errors (seed to seed). *Still improving* when the whole ± 2 SE range is above 0, *declining* when below, "
+        "otherwise *levelled off*. A claim whose algorithms were still moving could change with a larger budget "
+        "(the claims table says which).",
+        "",
+    ]
+    rows = []
+    for sc in data.scenarios:
+        for algo in data.spec.algos:
+            t = trend(data, algo, sc)
+            if not t.changes:
+                change = "no data"
+            elif math.isnan(t.se):
+                change = f"{fmt(t.mean)} (one run: no standard error)"
+            else:
+                change = f"{fmt(t.mean)} ± {fmt(2 * t.se)}"
+            rows.append([algo.upper(), sc, str(len(t.changes)), change, t.status])
+        baseline = _baseline(data, sc)
+        rows.append(["open-loop gait", sc, "—", f"0 (a fixed policy: {fmt(baseline)} throughout)", "—"])
+    return lines + _table(["policy", "scenario", "runs", "change over the last quarter", "at the end"], rows)
+
+
+def _baseline(data: StudyData, scenario: str) -> float:
+    """The open-loop gait's return on the learning curves' episodes of `scenario`."""
+    curves = [run.curve for (_, sc, _), run in sorted(data.runs.items()) if sc == scenario and run.curve]
+    return curves[0][0]["baseline_return"] if curves else float("nan")
+
+
+def _per_seed(data: StudyData, out: Path) -> list[str]:
+    figures.seed_returns(data, out / "fig_seeds.png", _caption(data))
+    lines = [
+        "## Per seed: final return of every run",
+        "",
+        "Each run's final evaluation return (Σ eq. 5 reward per episode, randomized physics, its training scenario), "
+        "so that an outlying seed is seen, not only the IQM; every supported or contradicted verdict in the claims "
+        "table was recomputed without each run in turn, and says so when one run decides it.",
+        "",
+        "![final return per seed](fig_seeds.png)",
+        "",
+    ]
+    seeds = range(data.spec.seeds)
+    rows = []
+    for sc in data.scenarios:
+        cond = own_condition(sc)
+        for algo in data.spec.algos:
+            values = dict(data.seed_scores(algo, sc, cond, "return_mean"))
+            rows.append([algo.upper(), sc, *(fmt(values[k]) if k in values else "—" for k in seeds)])
+        rows.append(["open-loop gait", sc, *([fmt(data.open_loop_score(sc, cond, "return_mean"))] * len(seeds))])
+    return lines + _table(["policy", "scenario", *(f"seed {k}" for k in seeds)], rows)
 
 
 def _final_performance(data: StudyData, out: Path) -> list[str]:
@@ -328,21 +496,27 @@ def _improvement(data: StudyData, out: Path) -> list[str]:
         "",
         "The probability (0 to 1) that a run of the row's algorithm has a higher final return than a run of the "
         "column's "
-        "in the same scenario, averaged over scenarios, with its 95 % CI.",
+        "in the same scenario, averaged over scenarios, with its 95 % CI; against the open-loop gait (one "
+        "deterministic policy), the fraction of the row's runs above it.",
         "",
     ]
     rows = []
+    open_loop = references(data, "return_mean", OPEN_LOOP)
     for a in data.spec.algos:
         cells = []
+        x = tasks(data, a, "return_mean", data.scenarios)
         for b in data.spec.algos:
-            x, y = tasks(data, a, "return_mean", data.scenarios), tasks(data, b, "return_mean", data.scenarios)
+            y = tasks(data, b, "return_mean", data.scenarios)
             cells.append(
                 "—"
                 if a == b
                 else _fmt_probability(probability_of_improvement(x, y), *probability_of_improvement_ci(x, y))
             )
+        cells.append(
+            _fmt_probability(probability_of_improvement(x, open_loop), *probability_of_improvement_ci(x, open_loop))
+        )
         rows.append([a.upper(), *cells])
-    return lines + _table(["P(row > column)", *(a.upper() for a in data.spec.algos)], rows)
+    return lines + _table(["P(row > column)", *(a.upper() for a in data.spec.algos), "open-loop gait"], rows)
 
 
 def _stability(data: StudyData, out: Path) -> list[str]:
@@ -387,9 +561,22 @@ def _energy(data: StudyData, out: Path) -> list[str]:
                     title,
                     f"{reference} = 1",
                     *(fmt_estimate(values[a]) if values[a].has_data else "not defined" for a in data.spec.algos),
+                    _open_loop_ratio(data, metric, reference),
                 ]
             )
-    return lines + _table(["metric", "normalization", *(a.upper() for a in data.spec.algos)], rows)
+    header = ["metric", "normalization", *(a.upper() for a in data.spec.algos), "open-loop gait"]
+    return lines + _table(header, rows)
+
+
+def _open_loop_ratio(data: StudyData, metric: str, reference: str) -> str:
+    """The open-loop gait's value over the reference's (1 for itself), with the CI that the
+    reference's runs give it."""
+    gait = references(data, metric, OPEN_LOOP)
+    refs = references(data, metric, reference)
+    e = Estimate(normalized_iqm(gait, refs), *iqm_ci(gait, refs))
+    if reference == OPEN_LOOP:
+        return "1 (the reference)" if e.has_data else "not defined"
+    return fmt_estimate(e) if e.has_data else "not defined"
 
 
 def _terrain(data: StudyData, out: Path) -> list[str]:
@@ -418,14 +605,27 @@ def _claims(data: StudyData, out: Path) -> list[str]:
         "the tables "
         "above; convergence is scored by each run's mean evaluation return over its learning curve.",
         "",
+        f"- {budget_statement(data)}",
+        "- Leave-one-out: each supported or contradicted verdict was recomputed without each run in turn "
+        f"({LEAVE_ONE_OUT_SAMPLES:,} resamples each); a verdict that dropping one run changes says *decided by* that "
+        "run, and what it becomes without it.",
+        "- No verdict is given across runs that do not share one env fingerprint and, per algorithm, one trainer "
+        "fingerprint (see *One code*).",
+        "- The last column says whether a larger budget could change the verdict: the algorithms whose learning "
+        "curves were still moving at the end (see *Budget*).",
+        "",
     ]
-    return lines + _table(["claim (paper)", "paper's numbers", "ours", "verdict"], [claim_row(data, c) for c in CLAIMS])
+    header = ["claim (paper)", "paper's numbers", "ours", "verdict", "with a larger budget"]
+    return lines + _table(header, [claim_row(data, c) for c in CLAIMS])
 
 
 SECTIONS: tuple[Section, ...] = (
     _setup,
+    _code,
     _learning_curves,
+    _budget,
     _final_performance,
+    _per_seed,
     _improvement,
     _stability,
     _energy,

@@ -1,4 +1,5 @@
-"""Reading a study directory into plain tables: learning curves and evaluation summaries per run.
+"""Reading a study directory into plain tables: learning curves, evaluation summaries and the
+provenance (commit and fingerprint, train/fingerprint.py) per run.
 
 Only the files the report needs are read (study/layout.py and train/rundir.py say where they
 are); each is checked, and one that is not what it should be stops the report with a one-line
@@ -21,11 +22,29 @@ from spotbench.train.rundir import RunDir
 Summary = dict[str, float]
 
 
+@dataclass(frozen=True)
+class Provenance:
+    """What a run's (or the open-loop reference's) config.json says made it; None where it says
+    nothing (made before spotbench recorded it, or outside a git checkout for the commit)."""
+
+    env: str | None = None
+    trainer: str | None = None
+    commit: str | None = None
+    dirty: bool = False
+
+    @property
+    def commit_label(self) -> str:
+        if self.commit is None:
+            return "not recorded"
+        return f"`{self.commit[:10]}`" + (" with uncommitted changes" if self.dirty else "")
+
+
 @dataclass
 class RunData:
     curve: list[dict[str, float]]
     evals: dict[str, Summary]
     """Evaluation summaries by condition name."""
+    provenance: Provenance = field(default_factory=Provenance)
 
 
 @dataclass
@@ -35,6 +54,7 @@ class StudyData:
     runs: dict[tuple[str, str, int], RunData] = field(default_factory=dict)
     open_loop: dict[str, dict[str, Summary]] = field(default_factory=dict)
     """Per scenario, the open-loop gait's summaries by condition name."""
+    open_loop_provenance: dict[str, Provenance] = field(default_factory=dict)
     missing: list[str] = field(default_factory=list)
     """Runs of the spec that have not finished."""
     wall_s: float | None = None
@@ -46,11 +66,15 @@ class StudyData:
     def scores(self, algo: str, scenario: str, condition: str, metric: str) -> list[float]:
         """One value per finished run that was evaluated in `condition`: its summary's `metric`
         (NaN, "no data", when the summary lacks it)."""
+        return [v for _, v in self.seed_scores(algo, scenario, condition, metric)]
+
+    def seed_scores(self, algo: str, scenario: str, condition: str, metric: str) -> list[tuple[int, float]]:
+        """scores() with the seed of each run."""
         out = []
         for seed in range(self.spec.seeds):
             run = self.runs.get((algo, scenario, seed))
             if run is not None and condition in run.evals:
-                out.append(run.evals[condition].get(metric, float("nan")))
+                out.append((seed, run.evals[condition].get(metric, float("nan"))))
         return out
 
     def open_loop_score(self, scenario: str, condition: str, metric: str) -> float:
@@ -59,11 +83,15 @@ class StudyData:
 
     def curve_scores(self, algo: str, scenario: str) -> list[float]:
         """Per run, the mean evaluation return over its learning curve (how fast it learned)."""
+        return [v for _, v in self.seed_curve_scores(algo, scenario)]
+
+    def seed_curve_scores(self, algo: str, scenario: str) -> list[tuple[int, float]]:
+        """curve_scores() with the seed of each run."""
         out = []
         for seed in range(self.spec.seeds):
             run = self.runs.get((algo, scenario, seed))
             if run is not None:
-                out.append(sum(r["return_mean"] for r in run.curve) / len(run.curve))
+                out.append((seed, sum(r["return_mean"] for r in run.curve) / len(run.curve)))
         return out
 
 
@@ -93,12 +121,31 @@ def _evals(folder: Path, scenario: str) -> dict[str, Summary]:
     return {c: _summary(p) for c, p in paths.items() if p.exists()}
 
 
+def _provenance(folder: Path) -> Provenance:
+    """The commit and fingerprint in folder/config.json; an empty Provenance without the file or
+    without those keys; a one-line error when they are there but malformed."""
+    path = folder / "config.json"
+    if not path.is_file():
+        return Provenance()
+    config = read_json(path, what="a run's config.json")
+    if not isinstance(config, dict):
+        raise UsageError(f"corrupt file {path}: expected a JSON object (a run's config.json)")
+    fingerprint, commit = config.get("fingerprint") or {}, config.get("commit") or {}
+    if not isinstance(fingerprint, dict) or not isinstance(commit, dict):
+        raise UsageError(f"corrupt file {path}: 'fingerprint' and 'commit' must be objects or null")
+    values = (fingerprint.get("env"), fingerprint.get("trainer"), commit.get("sha"))
+    if not all(v is None or isinstance(v, str) for v in values):
+        raise UsageError(f"corrupt file {path}: fingerprints and the commit must be strings")
+    return Provenance(*values, dirty=bool(commit.get("dirty", False)))
+
+
 def load_study(study_dir: Path) -> StudyData:
     """Everything the report shows, read from `study_dir`."""
     study_dir = Path(study_dir)
     data = StudyData(study_dir, load_spec(study_dir))
     for scenario in data.scenarios:
         data.open_loop[scenario] = _evals(open_loop_dir(study_dir, scenario), scenario)
+        data.open_loop_provenance[scenario] = _provenance(open_loop_dir(study_dir, scenario))
         for algo in data.spec.algos:
             for seed in range(data.spec.seeds):
                 run = RunDir(run_dir(study_dir, algo, scenario, seed))
@@ -108,7 +155,7 @@ def load_study(study_dir: Path) -> StudyData:
                 curve = run.curve_rows()
                 if not curve:  # the trainer evaluates once more before it marks a run finished
                     raise UsageError(f"{run.curve} has no learning-curve point, yet its run is marked finished")
-                data.runs[(algo, scenario, seed)] = RunData(curve, _evals(run.path, scenario))
+                data.runs[(algo, scenario, seed)] = RunData(curve, _evals(run.path, scenario), _provenance(run.path))
     sessions = wall_times(study_dir)
     data.wall_s = sum(sessions) if sessions else None
     if not data.runs:

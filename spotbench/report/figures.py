@@ -42,7 +42,8 @@ def _finite(values: list[float]) -> np.ndarray:
 
 
 def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
-    """Figure 2: IQM over seeds of the evaluation return, 95 % bootstrap band, per scenario."""
+    """Figure 2: IQM over seeds of the evaluation return, 95 % bootstrap band and each seed's own
+    curve (thin), per scenario."""
     scenarios = data.scenarios
     cols = min(2, len(scenarios))
     rows = int(np.ceil(len(scenarios) / cols))
@@ -57,8 +58,22 @@ def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
             steps = np.mean([[r["env_steps"] for r in c[:n]] for c in curves], axis=0)
             returns = np.array([[r["return_mean"] for r in c[:n]] for c in curves])
             band = _finite([v for i in range(n) for v in iqm_ci([returns[:, i]])]).reshape(n, 2)
-            ax.plot(steps, _finite([iqm(returns[:, i]) for i in range(n)]), color=COLORS[algo], label=algo.upper())
+            ax.plot(
+                steps,
+                _finite([iqm(returns[:, i]) for i in range(n)]),
+                color=COLORS[algo],
+                lw=2,
+                label=f"{algo.upper()} (IQM of {len(curves)} seeds)",
+            )
             ax.fill_between(steps, band[:, 0], band[:, 1], color=COLORS[algo], alpha=0.2)
+            for c in curves:  # each seed's whole curve, so a single outlying seed shows
+                ax.plot(
+                    [r["env_steps"] for r in c],
+                    _finite([r["return_mean"] for r in c]),
+                    color=COLORS[algo],
+                    lw=0.7,
+                    alpha=0.45,
+                )
             baseline = curves[0][0]["baseline_return"]
         if baseline is not None:
             ax.axhline(baseline, color=COLORS[OPEN_LOOP], ls="--", lw=1, label="open-loop gait")
@@ -157,4 +172,33 @@ def terrain_performance(data: StudyData, path: Path, caption: str) -> Path:
     ax.set_ylabel("evaluation return (IQM over seeds)")
     ax.set_title("performance per terrain and sensing (trained scenario -> evaluation condition)")
     ax.legend(fontsize=8)
+    return _save(fig, path, caption)
+
+
+def seed_returns(data: StudyData, path: Path, caption: str) -> Path:
+    """Each run's final return in its training scenario (randomized physics), one dot per seed
+    labelled with its seed, the IQM as a bar and the open-loop gait as a dashed line."""
+    scenarios = data.scenarios
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
+    for ax, sc in zip(axes.flat, scenarios):
+        cond = own_condition(sc)
+        for x, algo in enumerate(data.spec.algos):
+            scored = data.seed_scores(algo, sc, cond, "return_mean")
+            values = [v for _, v in scored]
+            if not values:
+                continue
+            ax.bar(x, _finite([iqm(values)])[0], 0.6, color=COLORS[algo], alpha=0.35)
+            offsets = np.linspace(-0.18, 0.18, len(values)) if len(values) > 1 else [0.0]
+            ax.scatter(x + np.asarray(offsets), _finite(values), color=COLORS[algo], s=18, zorder=3)
+            for dx, (seed, v) in zip(offsets, scored):
+                if np.isfinite(v):
+                    ax.annotate(str(seed), (x + dx, v), fontsize=6, ha="center", va="bottom")
+        gait = data.open_loop_score(sc, cond, "return_mean")
+        if np.isfinite(gait):
+            ax.axhline(gait, color=COLORS[OPEN_LOOP], ls="--", lw=1, label="open-loop gait")
+            ax.legend(fontsize=8)
+        ax.set_xticks(range(len(data.spec.algos)), [a.upper() for a in data.spec.algos])
+        ax.set_title(f"{sc}: final return per seed", fontsize=9)
+        ax.set_ylabel("evaluation return")
+        ax.grid(axis="y", alpha=0.3)
     return _save(fig, path, caption)

@@ -78,7 +78,7 @@ class JobCost:
 
 def job_cost(job: Job, rates: Rates) -> JobCost:
     episode = job.horizon
-    final = [(c.terrain, job.final_episodes * episode) for c in job.conditions]
+    final = [(c.terrain, c.episodes * episode) for c in job.conditions]
     if job.algo == "open-loop":
         evals, train_s = final, 0.0
     else:
@@ -100,6 +100,21 @@ def cluster_wall_s(costs: Sequence[JobCost], cpus: int) -> float:
     """A CPU-aware scheduler (Ray) on `cpus` cores: each job holds job.cpus of them."""
     longest = max((c.wall_s for c in costs), default=0.0)
     return max(sum(c.core_s for c in costs) / cpus, longest)
+
+
+def _terrains(spec: StudySpec) -> list[str]:
+    """The terrains the study evaluates on (its own and, for transfer, the other)."""
+    from spotbench.scenarios import TERRAINS, evaluation_conditions
+
+    used = {terrain for sc in spec.scenarios for terrain, _, _ in evaluation_conditions(sc)}
+    return [t for t in TERRAINS if t in used]
+
+
+def _trained_terrains(spec: StudySpec) -> list[str]:
+    from spotbench.scenarios import parse_scenario
+
+    trained = {parse_scenario(sc)[0] for sc in spec.scenarios}
+    return [t for t in spec.terrains if t in trained]
 
 
 def _count(n: int, noun: str) -> str:
@@ -124,22 +139,43 @@ def format_plan(
     cores: int,
     slots: int,
     cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS,
+    only: Sequence[str] | None = None,
 ) -> str:
     """The dry-run report, as printed: `cores` and `slots` are this machine's and its local
-    executor's jobs at a time."""
+    executor's jobs at a time; `only`, the algorithms selected to run now (study --only)."""
     todo = [job for job in jobs if not is_done(job)]
     costs = [job_cost(job, rates) for job in todo]
     runs = [job for job in jobs if job.algo != "open-loop"]
+    algos = [a for a in spec.algos if only is None or a in only]
     lines = [
         f"study {spec.preset!r} into {study_dir} (dry run: nothing written)",
         f"{_count(len(jobs), 'job')}: {_count(len(jobs) - len(runs), 'open-loop reference')} "
         f"and {_count(len(runs), 'training run')} "
-        f"({len(spec.algos)} algorithms x {len(spec.scenarios)} scenarios x {spec.seeds} seeds), "
-        f"{spec.steps:,} env steps each, {spec.horizon}-step episodes"
+        f"({len(algos)} {'algorithm' if len(algos) == 1 else 'algorithms'} x {len(spec.scenarios)} scenarios "
+        f"x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
         + (f"; {len(jobs) - len(todo)} already done in {study_dir} (not counted)" if len(todo) < len(jobs) else ""),
-        "",
-        f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}",
+        f"scenarios: {', '.join(spec.scenarios)}; evaluation episodes per condition: "
+        + ", ".join(f"{t} {spec.final_episodes_on(t)}" for t in _terrains(spec))
+        + f"; learning curve: {spec.eval_points} points of "
+        + ", ".join(f"{spec.curve_episodes_on(t)} episodes ({t})" for t in _trained_terrains(spec)),
     ]
+    if only is not None:
+        rest = [a for a in spec.algos if a not in only]
+        lines.append(
+            f"only {', '.join(algos)} now (and the open-loop references); "
+            + (f"{', '.join(rest)} left for a later call" if rest else "nothing left for later")
+            + ": the study's spec is unchanged"
+        )
+    hyperparams = "; ".join(
+        f"{a} " + ", ".join(f"{k}={v}" for k, v in o.items()) for a, o in spec.hyperparams.items() if o
+    )
+    if hyperparams or spec.shareable:
+        table1 = (
+            f"hyperparameters beyond Table 1's defaults: {hyperparams}" if hyperparams else "Table 1's hyperparameters"
+        )
+        shared = "; finished runs exported pickle-free, their pickles deleted (shareable)" if spec.shareable else ""
+        lines.append(table1 + shared)
+    lines += ["", f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}"]
     groups: dict[tuple[str, str], list[JobCost]] = {}
     for cost in costs:
         groups.setdefault((cost.job.algo, cost.job.scenario), []).append(cost)
@@ -156,7 +192,7 @@ def format_plan(
             f"{'updates':>18} {'core-hours':>10}"
         ),
     ]
-    for algo in (*spec.algos, "open-loop"):
+    for algo in (*algos, "open-loop"):
         group = [c for c in costs if c.job.algo == algo]
         if not group:
             continue

@@ -5,7 +5,7 @@ already on disk is kept. A lock per output folder keeps two processes off the sa
 from __future__ import annotations
 
 import fcntl
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +19,7 @@ class EvalCondition:
     terrain: str
     sensing: str
     randomize: bool
+    episodes: int
 
 
 @dataclass(frozen=True)
@@ -33,12 +34,14 @@ class Job:
     horizon: int
     eval_every: int
     curve_episodes: int
-    final_episodes: int
     workers: int
     conditions: tuple[EvalCondition, ...]
+    """Where the finished policy is evaluated, each with its own number of episodes."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     device: str = "cpu"
     """'cpu', 'cuda' or 'auto', resolved where the job runs (spotbench.train.device)."""
+    shareable: bool = False
+    """Export the finished run pickle-free and delete its pickles (StudySpec.shareable)."""
 
     @property
     def label(self) -> str:
@@ -57,9 +60,13 @@ class Job:
         return 1 if self.device == "cuda" and self.algo != "open-loop" else 0
 
 
-def conditions_for(scenario: str) -> tuple[EvalCondition, ...]:
-    """Own scenario randomized and nominal, and the other terrain randomized (Figure 5)."""
-    return tuple(EvalCondition(*condition) for condition in evaluation_conditions(scenario))
+def conditions_for(scenario: str, episodes_on: Callable[[str], int]) -> tuple[EvalCondition, ...]:
+    """Own scenario randomized and nominal, and the other terrain randomized (Figure 5), each
+    with episodes_on(its terrain) episodes."""
+    return tuple(
+        EvalCondition(terrain, sensing, randomize, episodes_on(terrain))
+        for terrain, sensing, randomize in evaluation_conditions(scenario)
+    )
 
 
 @contextmanager
@@ -74,12 +81,16 @@ def _locked(folder: Path) -> Iterator[None]:
 
 
 def is_done(job: Job) -> bool:
-    """Whether everything the job writes is already on disk (a finished run is never reopened)."""
+    """Whether everything the job writes is already on disk (a finished run is never reopened);
+    for a shareable job, its export too."""
     from spotbench.evaluate.evaluator import eval_path
+    from spotbench.study.share import is_exported
     from spotbench.train.rundir import RunDir
 
     trained = job.algo == "open-loop" or RunDir(job.out_dir).state() == "finished"
-    return trained and all(eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file() for c in job.conditions)
+    evaluated = all(eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file() for c in job.conditions)
+    shared = not job.shareable or job.algo == "open-loop" or is_exported(job.out_dir)
+    return trained and evaluated and shared
 
 
 def _remove_partial_writes(folder: Path) -> None:
@@ -96,39 +107,109 @@ def _remove_partial_writes(folder: Path) -> None:
 
 def execute_job(job: Job) -> str:
     """Run a job to completion, skipping whatever is already done; returns a one-line summary."""
+    from spotbench.study.share import bulk, prune
+
     if is_done(job):
+        if job.shareable and job.algo != "open-loop" and bulk(job.out_dir):
+            with _locked(job.out_dir):  # killed between its export and its pruning
+                prune(job.out_dir)
         return f"{job.label}: already done -> {job.out_dir}"
     import torch
 
     from spotbench.evaluate.evaluator import eval_path, evaluate_open_loop, evaluate_run
     from spotbench.train.device import resolve_device
-    from spotbench.train.runner import train
 
     device = resolve_device(job.device)
     torch.set_num_threads(1)
+    notes = []
     with _locked(job.out_dir):
         _remove_partial_writes(job.out_dir)
-        if job.algo != "open-loop":
-            train(
-                job.algo,
-                job.scenario,
-                job.seed,
-                job.steps,
-                job.out_dir,
-                workers=job.workers,
-                eval_every=job.eval_every,
-                eval_episodes=job.curve_episodes,
-                horizon=job.horizon,
-                hyperparams=job.hyperparams,
-                resume=True,
-                device=device,
-                progress=False,
-            )
+        if job.algo == "open-loop":
+            _record_open_loop(job)
+        else:
+            notes += _train(job, device)
         for c in job.conditions:
             if eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file():
                 continue
             if job.algo == "open-loop":
-                evaluate_open_loop(job.out_dir, c.terrain, c.sensing, c.randomize, job.final_episodes, job.horizon)
+                evaluate_open_loop(job.out_dir, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon)
             else:
-                evaluate_run(job.out_dir, job.final_episodes, c.terrain, c.sensing, c.randomize)
-    return f"{job.label}: done -> {job.out_dir}"
+                evaluate_run(job.out_dir, c.episodes, c.terrain, c.sensing, c.randomize)
+        if job.shareable and job.algo != "open-loop":
+            from spotbench.study.share import share_run
+
+            share_run(job.out_dir, "/".join(job.out_dir.parts[-4:]))
+            notes.append("exported, pickles deleted")
+    return f"{job.label}: done -> {job.out_dir}" + "".join(f" ({note})" for note in notes)
+
+
+def _train(job: Job, device: str) -> list[str]:
+    """Train (or continue) the job's run. An interrupted run continues from its checkpoint only
+    when it has one and was started by code with the same fingerprint; otherwise it starts again
+    from nothing, so that its config.json says what trained it. A finished run is left alone."""
+    from spotbench.fileio import read_json
+    from spotbench.train.rundir import RunDir
+    from spotbench.train.runner import TrainSpec, json_round_trip, run_training
+
+    spec = TrainSpec.create(
+        job.algo,
+        job.scenario,
+        job.seed,
+        job.steps,
+        workers=job.workers,
+        eval_every=job.eval_every,
+        eval_episodes=job.curve_episodes,
+        horizon=job.horizon,
+        hyperparams=job.hyperparams,
+        device=device,
+    )
+    run = RunDir(job.out_dir)
+    notes = []
+    if run.state() == "interrupted" and (run.config.is_file() or run.status.is_file()):
+        reason = None
+        if run.checkpoint_state() is None:
+            reason = "no checkpoint"
+        elif not run.config.is_file():
+            reason = "no config.json"
+        else:
+            previous = read_json(run.config, what="a run's config.json")
+            if not isinstance(previous, dict) or previous.get("fingerprint") != json_round_trip(
+                spec.record()["fingerprint"]
+            ):
+                reason = "its checkpoint is of code with another fingerprint"
+        if reason is not None:
+            _clear(run.path)
+            notes.append(f"interrupted run started again: {reason}")
+    run_training(spec, job.out_dir, resume=True, progress=False)
+    return notes
+
+
+def _clear(folder: Path) -> None:
+    """Everything in the folder but its lock file (held by this process)."""
+    import shutil
+
+    for path in folder.iterdir():
+        if path.name == ".lock":
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+
+
+def _record_open_loop(job: Job) -> None:
+    """The open-loop reference's config.json: its scenario, commit and env fingerprint, written
+    once (the evaluations beside it were made by that code)."""
+    from dataclasses import asdict
+
+    from spotbench.envs.config import env_config_for
+    from spotbench.fileio import write_json
+    from spotbench.train.fingerprint import open_loop_provenance
+
+    path = job.out_dir / "config.json"
+    if path.is_file():
+        return
+    config = env_config_for(job.scenario, job.horizon)
+    write_json(
+        path, {"algo": "open-loop", "scenario": job.scenario, "env": asdict(config), **open_loop_provenance(config)}
+    )

@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from spotbench.errors import UsageError
 from spotbench.fileio import write_json
+from spotbench.scenarios import parse_scenario
 from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.study.jobs import Job, conditions_for
 from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
+from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
 
 
@@ -22,17 +26,16 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
     eval_every = max(1, spec.steps // spec.eval_points)
     jobs = [
         Job(
-            "open-loop",
-            sc,
-            0,
-            open_loop_dir(study_dir, sc),
-            0,
-            spec.horizon,
-            eval_every,
-            spec.curve_episodes,
-            spec.final_episodes,
-            1,
-            conditions_for(sc),
+            algo="open-loop",
+            scenario=sc,
+            seed=0,
+            out_dir=open_loop_dir(study_dir, sc),
+            steps=0,
+            horizon=spec.horizon,
+            eval_every=eval_every,
+            curve_episodes=spec.curve_episodes_on(parse_scenario(sc)[0]),
+            workers=1,
+            conditions=conditions_for(sc, spec.final_episodes_on),
         )
         for sc in spec.scenarios
     ]
@@ -41,22 +44,71 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
             for algo in spec.algos:
                 jobs.append(
                     Job(
-                        algo,
-                        sc,
-                        seed,
-                        run_dir(study_dir, algo, sc, seed),
-                        spec.steps,
-                        spec.horizon,
-                        eval_every,
-                        spec.curve_episodes,
-                        spec.final_episodes,
-                        workers,
-                        conditions_for(sc),
-                        dict(spec.hyperparams.get(algo, {})),
-                        device,
+                        algo=algo,
+                        scenario=sc,
+                        seed=seed,
+                        out_dir=run_dir(study_dir, algo, sc, seed),
+                        steps=spec.steps,
+                        horizon=spec.horizon,
+                        eval_every=eval_every,
+                        curve_episodes=spec.curve_episodes_on(parse_scenario(sc)[0]),
+                        workers=workers,
+                        conditions=conditions_for(sc, spec.final_episodes_on),
+                        hyperparams=dict(spec.hyperparams.get(algo, {})),
+                        device=device,
+                        shareable=spec.shareable,
                     )
                 )
     return jobs
+
+
+def select(jobs: Sequence[Job], only: Sequence[str] | None) -> list[Job]:
+    """The jobs of the algorithms in `only` (all when None) and every open-loop reference: a part
+    of a study to run now, the rest later or elsewhere, under the same spec."""
+    return [job for job in jobs if only is None or job.algo == "open-loop" or job.algo in only]
+
+
+def check_only(spec: StudySpec, only: Sequence[str] | None) -> None:
+    """Refuse an --only naming an algorithm that the study does not train."""
+    if only is not None:
+        bad = [a for a in only if a not in spec.algos]
+        if bad or not only:
+            raise UsageError(
+                f"--only {' '.join(bad) if bad else '(nothing)'}: the study trains {', '.join(spec.algos)}; "
+                "choose among those"
+            )
+
+
+def fingerprint_warning(jobs: Sequence[Job]) -> str | None:
+    """A line for the user when the env fingerprint here differs from that of runs already in the
+    study (made elsewhere or by other code): what is trained here will not be compared with them.
+    None when they match or no run records one."""
+    recorded: dict[str, int] = {}
+    for job in jobs:
+        path = job.out_dir / "config.json"
+        if path.is_file():
+            try:
+                config = json.loads(path.read_text())
+                value = config.get("fingerprint", {}).get("env") if isinstance(config, dict) else None
+            except (ValueError, AttributeError, UnicodeDecodeError):
+                continue
+            if isinstance(value, str):
+                recorded[value] = recorded.get(value, 0) + 1
+    if not recorded:
+        return None
+    from spotbench.envs.config import env_config_for
+    from spotbench.train.fingerprint import env_fingerprint
+
+    here = env_fingerprint(env_config_for(jobs[0].scenario, jobs[0].horizon))
+    others = {value: n for value, n in recorded.items() if value != here}
+    if not others:
+        return None
+    return (
+        f"warning: the environment here has fingerprint {here}, "
+        + ", ".join(f"{n} of the study's runs {value}" for value, n in others.items())
+        + ": the simulation behaves differently (other code or libraries), and the report gives no verdict "
+        "across runs of different fingerprints"
+    )
 
 
 def local_parallel(spec: StudySpec) -> int:
@@ -82,20 +134,34 @@ def check_spec(spec: StudySpec, study_dir: Path) -> bool:
 
 
 def run_study(
-    spec: StudySpec, study_dir: Path, executor: Executor | None = None, progress: bool = True, device: str = "cpu"
+    spec: StudySpec,
+    study_dir: Path,
+    executor: Executor | None = None,
+    progress: bool = True,
+    device: str = "cpu",
+    only: Sequence[str] | None = None,
 ) -> Path:
-    """Run (or continue) a study, every run on `device`. A study directory keeps its first spec."""
+    """Run (or continue) a study, every run on `device`; with `only`, just the runs of those
+    algorithms (and the open-loop references), the rest left for a later call. A study directory
+    keeps its first spec."""
     study_dir = Path(study_dir)
+    check_only(spec, only)
     if not check_spec(spec, study_dir):
         write_json(study_dir / SPEC_FILE, spec.as_dict())
-    jobs = plan(spec, study_dir, device)
+    if spec.shareable:
+        write_gitignore(study_dir)
+    jobs = select(plan(spec, study_dir, device), only)
+    warning = fingerprint_warning(jobs)
+    if warning is not None:
+        print(f"spotbench: {warning}", file=sys.stderr)
     cores = os.cpu_count() or 1
     executor = executor or LocalExecutor(local_parallel(spec))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(jobs), unit="job", desc=f"study {spec.preset}", dynamic_ncols=True)
+        desc = f"study {spec.preset}" + (f" ({' '.join(only)} only)" if only else "")
+        bar = tqdm(total=len(jobs), unit="job", desc=desc, dynamic_ncols=True)
     start = time.time()
 
     def on_done(job: Job, message: str) -> None:

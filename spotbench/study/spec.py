@@ -1,5 +1,5 @@
-"""What a study runs: the grid algorithms x terrains x sensing x seeds, each run's budget, and how
-it is evaluated. Two presets:
+"""What a study runs: the grid algorithms x terrains x sensing x seeds (or an explicit list of
+scenarios), each run's budget, and how it is evaluated. Three presets:
 
 - paper: the paper's grid, ARS, SAC and PPO x flat, rough x contact, no-contact x 5 seeds x 4 M
   steps, Table 1's hyperparameters, 10 s episodes.
@@ -17,16 +17,48 @@ Evaluation episodes: the open-loop gait's 10 s return varies by about 45 between
 the paper preset's final evaluations (20 episodes, the same seeds for every policy, so differences
 pair) resolve gains of about 20; the quick preset halves both to stay within its 30 minutes. The
 paired held-out checks of scripts/learning_check.py use 16 (flat) and 40 (rough) episodes.
+
+- verdict: the study that judges the paper's claims within one workstation's reach: ARS, SAC and
+  PPO x the paper's easiest and hardest scenarios only, flat-contact (flat terrain, contact
+  sensing) and rough-no-contact (rough terrain, no contact sensing), not the 2x2 grid, x 5 seeds
+  (rliable's minimum per cell, and what leaves a 4-run cell after dropping any one seed) x 300 k
+  env steps, 10 s episodes (500 steps, as the paper preset), Table 1's hyperparameters with
+  hyperparams.py's stated deviations, and SAC's precision fixed in the spec (VERDICT_SAC_PRECISION,
+  never "auto", so that every machine that continues the study trains SAC alike). Its finished
+  runs are shareable: each is exported pickle-free and its pickles deleted (study/jobs.py), so
+  that the study directory can be committed and continued from what is committed.
+
+  Its evaluation episodes, from the open-loop gait's 10 s return over 40 (60) randomized
+  episodes on the STUDY seeds (measured for this preset): flat ground mean 230, SD 35, no falls;
+  rough ground mean 4 to 8, SD 81 to 84, 13 to 15 % of episodes falling. A run's mean over n
+  episodes has a standard error of SD / sqrt(n), to be set against the differences between
+  algorithms, which at this budget are tens of return units (SAC +52 above the gait at 200 k,
+  2 SE 15.5; the algorithms' final returns in the quick study within 30 of each other):
+  * final evaluations, 20 episodes per flat condition (SE 8) and 80 per rough condition (SE 9):
+    rough ground needs (81 / 35)^2 ~ 5 times the episodes for the same precision; 4 times gives
+    nearly the same SE for every condition, so that each cell's bootstrap interval is the spread
+    of the seeds, not of the episodes. All policies meet the same seeds, so their differences
+    pair and are more precise still. It costs ~45 k eval env steps per run on flat ground and
+    ~90 k on rough, against 300 k training steps.
+  * learning curves, 20 points of 10 episodes on flat ground (SE 11 a point) and 20 on rough
+    (SE 18): the report's "still improving" test compares a quarter of the curve (5 points, SE
+    5 and 8 per seed) with the quarter before, and consecutive points share their episodes.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from spotbench.errors import UsageError
-from spotbench.scenarios import SENSING, TERRAINS, scenario_name
-from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
+from spotbench.scenarios import SENSING, TERRAINS, parse_scenario, scenario_name
+from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, SACParams, params_for
+
+VERDICT_SAC_PRECISION = "bfloat16"
+"""SAC's precision in the verdict study: explicit, so that a machine that continues the study trains
+SAC as the first did (a machine without AMX or AVX-512 BF16 emulates bfloat16: slower, not
+different); bfloat16 because the machine the study was sized for has AMX, and SAC's update is
+most of the study's cost (spotbench.train.precision)."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +78,16 @@ class StudySpec:
     workers: int | None = None
     """Environment workers per run (None: all cores for a single run, 1 when runs share cores)."""
     hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
+    scenario_list: tuple[str, ...] = ()
+    """The scenarios trained, when not every terrain x sensing pair ('flat-contact', ...); empty:
+    the whole grid. Each must be a pair of `terrains` and `sensing`."""
+    curve_episodes_by_terrain: dict[str, int] = field(default_factory=dict)
+    """Learning-curve episodes of the runs trained on a terrain, where not curve_episodes."""
+    final_episodes_by_terrain: dict[str, int] = field(default_factory=dict)
+    """Episodes per evaluation condition on a terrain, where not final_episodes."""
+    shareable: bool = False
+    """Finished runs are exported pickle-free into RUN/export/ and their pickles and checkpoints
+    deleted, and the study directory gets a .gitignore that keeps anything else out of git."""
 
     def __post_init__(self) -> None:
         for name, values, allowed in (
@@ -61,6 +103,27 @@ class StudySpec:
         for name in ("seeds", "steps", "horizon", "eval_points", "curve_episodes", "final_episodes"):
             if getattr(self, name) < 1:
                 raise UsageError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("curve_episodes_by_terrain", "final_episodes_by_terrain"):
+            counts = getattr(self, name)
+            if not isinstance(counts, dict):
+                raise UsageError(f"{name} must map terrains to episode counts, got {counts!r}")
+            for terrain, n in counts.items():
+                if terrain not in TERRAINS:
+                    raise UsageError(f"unknown terrain {terrain!r} in {name}: choose from {', '.join(TERRAINS)}")
+                if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+                    raise UsageError(f"{name}[{terrain!r}] must be a positive whole number, got {n!r}")
+        for sc in self.scenario_list:
+            try:
+                terrain, sensing = parse_scenario(sc)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            if terrain not in self.terrains or sensing not in self.sensing:
+                raise UsageError(
+                    f"scenario {sc!r} is not one of the study's terrains ({', '.join(self.terrains)}) "
+                    f"x sensing ({', '.join(self.sensing)})"
+                )
+        if len(set(self.scenario_list)) != len(self.scenario_list):
+            raise UsageError(f"scenario_list names a scenario twice: {', '.join(self.scenario_list)}")
         if self.workers is not None and self.workers < 1:
             raise UsageError(f"workers must be positive, got {self.workers}")
         for algo, overrides in self.hyperparams.items():
@@ -68,7 +131,18 @@ class StudySpec:
 
     @property
     def scenarios(self) -> list[str]:
+        """The scenarios trained: scenario_list, or every terrain x sensing pair."""
+        if self.scenario_list:
+            return list(self.scenario_list)
         return [scenario_name(t, s) for t in self.terrains for s in self.sensing]
+
+    def curve_episodes_on(self, terrain: str) -> int:
+        """Learning-curve episodes of a run trained on `terrain`."""
+        return self.curve_episodes_by_terrain.get(terrain, self.curve_episodes)
+
+    def final_episodes_on(self, terrain: str) -> int:
+        """Episodes of one post-training evaluation condition on `terrain`."""
+        return self.final_episodes_by_terrain.get(terrain, self.final_episodes)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -78,7 +152,7 @@ class StudySpec:
         """The inverse of as_dict (JSON lists become tuples); a UsageError naming `source` when
         `record` is not a spec of this version."""
         names = {f.name for f in fields(cls)}
-        required = names - {"workers", "hyperparams"}
+        required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
         if not isinstance(record, dict) or not names >= set(record) >= required:
             keys = sorted(record) if isinstance(record, dict) else type(record).__name__
             raise UsageError(f"{source} is not a study spec: expected the keys {', '.join(sorted(names))}, got {keys}")
@@ -87,6 +161,11 @@ class StudySpec:
         except (TypeError, ValueError, AttributeError, UsageError) as exc:
             raise UsageError(f"{source} is not a valid study spec: {exc}") from None
 
+
+_VERDICT_HYPERPARAMS: dict[str, dict[str, Any]] = (
+    {"sac": {"precision": VERDICT_SAC_PRECISION}} if "precision" in SACParams.__dataclass_fields__ else {}
+)
+"""Table 1 (the defaults) with SAC's precision named; until SACParams has a precision, none is."""
 
 PRESETS: dict[str, StudySpec] = {
     "paper": StudySpec(
@@ -114,12 +193,42 @@ PRESETS: dict[str, StudySpec] = {
         final_episodes=10,
         workers=1,
     ),
+    "verdict": StudySpec(
+        preset="verdict",
+        algos=ALGORITHMS,
+        terrains=TERRAINS,
+        sensing=SENSING,
+        scenario_list=("flat-contact", "rough-no-contact"),
+        seeds=5,
+        steps=300_000,
+        horizon=500,
+        eval_points=20,
+        curve_episodes=10,
+        curve_episodes_by_terrain={"rough": 20},
+        final_episodes=20,
+        final_episodes_by_terrain={"rough": 80},
+        hyperparams=_VERDICT_HYPERPARAMS,
+        shareable=True,
+    ),
 }
 
 
 def make_spec(preset: str, **overrides: Any) -> StudySpec:
-    """A preset with command-line overrides (None values are ignored)."""
+    """A preset with command-line overrides (None values are ignored). Overriding the terrains or
+    the sensing of a preset with a scenario list keeps the listed scenarios that remain."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset {preset!r}: choose one of {', '.join(PRESETS)}")
     changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items() if v is not None}
-    return replace(PRESETS[preset], **changes)
+    base = PRESETS[preset]
+    if base.scenario_list and ("terrains" in changes or "sensing" in changes) and "scenario_list" not in changes:
+        terrains, sensing = changes.get("terrains", base.terrains), changes.get("sensing", base.sensing)
+        kept = tuple(
+            sc for sc in base.scenario_list if parse_scenario(sc) in {(t, s) for t in terrains for s in sensing}
+        )
+        if not kept:
+            raise UsageError(
+                f"the {preset} preset trains {', '.join(base.scenario_list)}: none is left with terrains "
+                f"{', '.join(terrains)} and sensing {', '.join(sensing)}"
+            )
+        changes["scenario_list"] = kept
+    return replace(base, **changes)

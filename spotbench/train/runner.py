@@ -32,6 +32,7 @@ from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
 from spotbench.seeds import LEARNING_CURVE
 from spotbench.seeds import block as seeds_block
+from spotbench.train.fingerprint import provenance
 from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACParams, params_for
 from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, algorithm_class, policy_from_model
 from spotbench.train.rundir import RunDir
@@ -382,6 +383,7 @@ class TrainSpec:
             "hyperparams": asdict(self.params),
             "env": asdict(self.config),
             "versions": versions(),
+            **provenance(self.algo, self.params, self.config),  # commit and fingerprint (train/fingerprint.py)
         }
 
 
