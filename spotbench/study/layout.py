@@ -3,8 +3,12 @@ the report reads a study through this module and nothing heavier.
 
     study.json                          the spec (what ran, with which budgets)
     timing.json                         {"sessions": [{"wall_s": ..., "cores": ...}, ...]}
-    runs/<algo>/<scenario>/seed<k>/     one training run each (train/rundir.py), with its eval/
+    runs/<algo>/<scenario>/seed<k>/     one training run each (train/rundir.py), with its eval/;
+                                        in a shareable study its export/ instead of its pickles
     open-loop/<scenario>/eval/          the reference gait, evaluated the same way
+    open-loop/<scenario>/config.json    the code that evaluated it (commit, env fingerprint)
+    .gitignore                          a shareable study's: no pickle, lock or partial write in git
+                                        (study/share.py)
 """
 
 from __future__ import annotations
