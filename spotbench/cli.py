@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from spotbench import __version__
-from spotbench.commands.options import HelpFormatter, positive_float, positive_int, seed
+from spotbench.commands.options import HelpFormatter, positive_float, positive_int, seed, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
 
@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="environment steps/s and the share of it spent in PyBullet's physics")
     bench.add_argument("--terrains", nargs="+", choices=TERRAINS, default=list(TERRAINS), help="terrains to time")
-    bench.add_argument("--steps", type=positive_int, default=3000, help="control steps timed per terrain")
+    bench.add_argument("--steps", type=step_count, default=3000, help="control steps timed per terrain")
     bench.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     bench.set_defaults(func=_bench)
 

@@ -9,6 +9,8 @@ positive number").
 from __future__ import annotations
 
 import argparse
+import re
+from decimal import Decimal
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -36,6 +38,25 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
     return value
+
+
+_STEPS = re.compile(r"(\d+(?:_\d+)*(?:\.\d+(?:_\d+)*)?(?:[eE][+-]?\d+)?)([kKmM]?)")
+_MULTIPLIERS = {"": 1, "k": 1_000, "m": 1_000_000}
+_MOST_STEPS = 10**15
+
+
+def step_count(text: str) -> int:
+    """A number of environment steps as RL users write budgets: 300000, 300_000, 3e5, 300k, 4M
+    (k and M in either case); refused unless it is a whole number from 1 to 10^15 (1.5, 1e-3, -1)."""
+    match = _STEPS.fullmatch(text.strip())
+    if match is not None:
+        try:
+            value = Decimal(match.group(1).replace("_", "")) * _MULTIPLIERS[match.group(2).lower()]
+            if 1 <= value <= _MOST_STEPS and value == value.to_integral_value():
+                return int(value)
+        except ArithmeticError:  # an exponent beyond Decimal's range
+            pass
+    raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number (e.g. 300000, 300_000, 3e5, 300k, 4M)")
 
 
 def seed(text: str) -> int:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from spotbench.commands.options import positive_int
+from spotbench.commands.options import positive_int, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS
 from spotbench.study.spec import PRESETS
@@ -36,7 +36,9 @@ def register_study(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensing", nargs="+", choices=SENSING, help="sensing scenarios (default: the preset's)")
     p.add_argument("--seeds", type=positive_int, help="number of seeds, 0 .. N-1 (default: the preset's)")
     p.add_argument(
-        "--steps", type=positive_int, help="env steps per run, the same for every algorithm (default: the preset's)"
+        "--steps",
+        type=step_count,
+        help="env steps per run, the same for every algorithm, e.g. 300k or 4M (default: the preset's)",
     )
     p.add_argument("--workers", type=positive_int, help="environment workers per run (default: the preset's)")
     p.add_argument(

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from spotbench.commands.options import positive_int, seed
+from spotbench.commands.options import positive_int, seed, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, scenario_name
 from spotbench.train.device import DEVICES
@@ -34,12 +34,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--terrain", choices=TERRAINS, default="flat", help="training terrain")
     p.add_argument("--sensing", choices=SENSING, default="contact", help="with or without the 4 foot-contact readings")
     p.add_argument("--seed", type=seed, default=0, help="training seed")
-    p.add_argument("--steps", type=positive_int, default=4_000_000, help="environment-step budget (every step counts)")
+    p.add_argument(
+        "--steps",
+        type=step_count,
+        default=4_000_000,
+        help="environment-step budget (every step counts): 300000, 300_000, 3e5, 300k or 4M",
+    )
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument(
         "--workers", type=positive_int, help="parallel environment workers (ARS rollouts, PPO) (default: all cores)"
     )
-    p.add_argument("--eval-every", type=positive_int, help="env steps between evaluations (default: budget / 20)")
+    p.add_argument("--eval-every", type=step_count, help="env steps between evaluations (default: budget / 20)")
     p.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes per learning-curve point")
     p.add_argument(
         "--horizon", type=positive_int, help="episode length in control steps (default: 500, for every algorithm)"
