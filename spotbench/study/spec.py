@@ -12,37 +12,42 @@ scenarios), each run's budget, and how it is evaluated. Three presets:
   is what bounds the budget. (With 8 directions instead, ARS's updates were mostly noise: its return
   fell from 25 to -31 over 9 updates.)
 
-Evaluation episodes: the open-loop gait's 10 s return varies by about 45 between flat-ground seeds
-(more on rough ground), so a learning-curve point of 10 episodes has a standard error near 14 and
-the paper preset's final evaluations (20 episodes, the same seeds for every policy, so differences
-pair) resolve gains of about 20; the quick preset halves both to stay within its 30 minutes. The
-paired held-out checks of scripts/learning_check.py use 16 (flat) and 40 (rough) episodes.
-
 - verdict: the study that judges the paper's claims within one workstation's reach: ARS, SAC and
   PPO x the paper's easiest and hardest scenarios only, flat-contact (flat terrain, contact
   sensing) and rough-no-contact (rough terrain, no contact sensing), not the 2x2 grid, x 5 seeds
   (rliable's minimum per cell, and what leaves a 4-run cell after dropping any one seed) x 300 k
   env steps, 10 s episodes (500 steps, as the paper preset), Table 1's hyperparameters with
   hyperparams.py's stated deviations, and SAC's precision fixed in the spec (VERDICT_SAC_PRECISION,
-  never "auto", so that every machine that continues the study trains SAC alike). Its finished
-  runs are shareable: each is exported pickle-free and its pickles deleted (study/jobs.py), so
+  never "auto", so that every machine that continues the study trains SAC alike), one core per
+  run (SAC, most of the cost, uses one anyway: with one environment worker each, the local pool
+  runs as many runs at once as there are cores: 10 h instead of 18 h on 2 cores). Its finished
+  runs are shareable: each is exported pickle-free and its pickles deleted (study/share.py), so
   that the study directory can be committed and continued from what is committed.
 
   Its evaluation episodes, from the open-loop gait's 10 s return over 40 (60) randomized
   episodes on the STUDY seeds (measured for this preset): flat ground mean 230, SD 35, no falls;
   rough ground mean 4 to 8, SD 81 to 84, 13 to 15 % of episodes falling. A run's mean over n
   episodes has a standard error of SD / sqrt(n), to be set against the differences between
-  algorithms, which at this budget are tens of return units (SAC +52 above the gait at 200 k,
-  2 SE 15.5; the algorithms' final returns in the quick study within 30 of each other):
+  algorithms, which at this budget are tens of return units (SAC +52 above the gait at 200 k
+  steps, 2 SE 15.5, scripts/learning_check.py):
   * final evaluations, 20 episodes per flat condition (SE 8) and 80 per rough condition (SE 9):
     rough ground needs (81 / 35)^2 ~ 5 times the episodes for the same precision; 4 times gives
     nearly the same SE for every condition, so that each cell's bootstrap interval is the spread
     of the seeds, not of the episodes. All policies meet the same seeds, so their differences
-    pair and are more precise still. It costs ~45 k eval env steps per run on flat ground and
-    ~90 k on rough, against 300 k training steps.
+    pair and are more precise still.
   * learning curves, 20 points of 10 episodes on flat ground (SE 11 a point) and 20 on rough
     (SE 18): the report's "still improving" test compares a quarter of the curve (5 points, SE
     5 and 8 per seed) with the quarter before, and consecutive points share their episodes.
+  Evaluation costs at most 170 k env steps per flat-trained run and 310 k per rough-trained one
+  (falls end episodes early), under a tenth of the study's core-hours: SAC's training is most of
+  the rest.
+
+Evaluation episodes of the paper and quick presets: the open-loop gait's 10 s return varies by
+about 45 between flat-ground seeds (more on rough ground), so a learning-curve point of 10
+episodes has a standard error near 14 and the paper preset's final evaluations (20 episodes, the
+same seeds for every policy, so differences pair) resolve gains of about 20; the quick preset
+halves both to stay within its 30 minutes. The paired held-out checks of scripts/learning_check.py
+use 16 (flat) and 40 (rough) episodes.
 """
 
 from __future__ import annotations
@@ -207,6 +212,7 @@ PRESETS: dict[str, StudySpec] = {
         curve_episodes_by_terrain={"rough": 20},
         final_episodes=20,
         final_episodes_by_terrain={"rough": 80},
+        workers=1,
         hyperparams=_VERDICT_HYPERPARAMS,
         shareable=True,
     ),
