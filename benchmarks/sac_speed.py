@@ -1,25 +1,21 @@
-"""Can SAC train faster on this CPU? Candidates side by side, in one run, on the study's own SAC.
+"""SAC's speed on this CPU: the study's SAC against plain Stable-Baselines3, side by side, and the
+roofline of its update.
 
-Every candidate is the SAC that `spotbench train` and the study build (the trainer's builder:
-Table 1, the project's initialisation of the mean and log-std heads), at one gradient step per
-environment step, 2x256 networks, batch 256; only the execution differs:
+1. Whole commands, one after the other on the same single core (sched_setaffinity), each timed
+   from start to exit, start-up included, taking turns `--repeats` times (the best counts):
+   - plain SB3: `stable_baselines3.SAC` in float32 on the registered env (2x256 networks, batch
+     256, one gradient step per env step, 1000 random steps first), observations unfiltered;
+   - `spotbench train --algo sac` as a study runs it (Table 1, the three stated changes, the
+     observation filter, its evaluations and checkpoints, with evaluations reduced to 1 episode at
+     the start and the end), with SAC's update computed by SB3 (`--set update=sb3`, the exact
+     float32 update), by the lean update in float32, and by the lean update at the precision
+     `auto` resolves to on this CPU (the default).
+2. The updates alone (`model.train` on a filled buffer) for each update and precision.
+3. The roofline: the FLOPs of one SmoothSAC update (its matrix products), this CPU's rate for a
+   256x256x256 product in each precision, and how close each update comes to that bound.
 
-- baseline           today's trainer: 1 env, an update after every env step, 1 torch thread
-- threads2           the same with torch.set_num_threads(2)
-- freq8              train_freq 8, gradient_steps 8 (8 env steps, then 8 updates)
-- envs2              2 environments (the trainer's subprocess vec env), gradient_steps 2
-                     per vectorised step
-
-Each candidate first fills the buffer with `learning_starts` random steps (untimed), then is timed
-over `--steps` env steps; the candidates take turns `--repeats` times so that other load on the
-machine falls on all of them alike, and the best repeat counts. Beside them: the updates alone
-(`model.train` on the filled buffer, 1 and 2 threads), the FLOPs of one update and this CPU's
-float32 matrix-multiply rate at the networks' size, which bound what any SAC implementation at
-this update-to-data ratio can reach here. Overlapping collection with updates (RL Zoo's
-ParallelTrainCallback) can at best hide the collection time; its bound is printed from the same
-measurements.
-
-    python benchmarks/sac_speed.py [--steps 1200] [--max-seconds 60] [--repeats 2] [--json out.json]
+    python benchmarks/sac_speed.py [--steps 6000] [--repeats 2] [--core 0] [--json out.json]
+    python benchmarks/sac_speed.py --smoke     # a few hundred steps: that it runs, not how fast
 """
 
 from __future__ import annotations
@@ -28,132 +24,27 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
-from spotbench.train import runner
 from spotbench.train.hyperparams import SACParams, params_for
+from spotbench.train.precision import fast_bfloat16, resolve_precision
 
 SCENARIO = "flat-contact"
-
-
-@dataclass(frozen=True)
-class Candidate:
-    name: str
-    threads: int = 1
-    train_freq: int = 1
-    gradient_steps: int = 1
-    n_envs: int = 1
-
-    @property
-    def updates_per_env_step(self) -> float:
-        return self.gradient_steps / (self.train_freq * self.n_envs)
-
-
-CANDIDATES = (
-    Candidate("baseline"),
-    Candidate("threads2", threads=2),
-    Candidate("freq8", train_freq=8, gradient_steps=8),
-    Candidate("envs2", gradient_steps=2, n_envs=2),
-)
-
-
-@contextmanager
-def _envs(n_envs: int) -> Iterator[None]:
-    """The trainer's builder with its env factory asked for `n_envs` environments: exactly the
-    change that adopting vectorised collection would make to it."""
-    original = runner._vec_env
-    if n_envs > 1:
-        runner._vec_env = lambda config, workers=1: original(config, n_envs)  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        runner._vec_env = original  # type: ignore[assignment]
-
-
-def build(candidate: Candidate, seed: int = 0):  # noqa: ANN201 (an SB3 SAC and its VecEnv)
-    """The study's SAC (runner._build), with the candidate's collection schedule."""
-    spec = runner.TrainSpec.create(
-        "sac", SCENARIO, seed, 1_000_000, hyperparams={"gradient_steps": candidate.gradient_steps}
-    )
-    params = spec.params
-    assert isinstance(params, SACParams)
-    with _envs(candidate.n_envs):
-        model, env = runner._build(spec, spec.config, None)
-    model.train_freq = TrainFreq(candidate.train_freq, TrainFrequencyUnit.STEP)
-    return model, env, params
-
-
-CHUNK = 64
-"""Env steps per timed `learn` call: a multiple of every candidate's train_freq x envs."""
-
-
-def env_steps_per_s(candidate: Candidate, steps: int, max_s: float) -> tuple[float, int, float]:
-    """Training env steps/s after the random warm-up, over `steps` steps or `max_s` seconds,
-    whichever ends first (on a loaded machine a candidate can crawl); the steps timed; and the
-    warm-up's env steps/s (collection alone: random actions, no updates)."""
-    torch.set_num_threads(candidate.threads)
-    model, env, params = build(candidate)
-    try:
-        start = time.perf_counter()
-        model.learn(params.learning_starts)
-        collect = model.num_timesteps / (time.perf_counter() - start)
-        before = model.num_timesteps
-        start = time.perf_counter()
-        while model.num_timesteps - before < steps and time.perf_counter() - start < max_s:
-            model.learn(CHUNK, reset_num_timesteps=False)
-        timed = model.num_timesteps - before
-        return timed / (time.perf_counter() - start), timed, collect
-    finally:
-        env.close()
-
-
-def updates_per_s(threads: int, updates: int = 200, max_s: float = 30.0) -> float:
-    """Gradient updates alone on a buffer of `learning_starts` random steps (`updates` of them,
-    or as many as `max_s` seconds allow)."""
-    torch.set_num_threads(threads)
-    model, env, params = build(CANDIDATES[0])
-    try:
-        model.learn(params.learning_starts + 1)
-        done, start = 0, time.perf_counter()
-        while done < updates and time.perf_counter() - start < max_s:
-            model.train(gradient_steps=10, batch_size=params.batch_size)
-            done += 10
-        return done / (time.perf_counter() - start)
-    finally:
-        env.close()
-
-
-def update_flops(obs: int, act: int, hidden: tuple[int, ...], batch: int) -> float:
-    """FLOPs of one SB3 SAC gradient step: the actor on obs and next obs, the two target critics,
-    the two critics forward and backward for their loss, and the actor loss back through the
-    critics into the actor (a backward pass costs about twice its forward pass)."""
-
-    def macs(sizes: list[int]) -> int:
-        return sum(a * b for a, b in zip(sizes, sizes[1:]))
-
-    actor = macs([obs, *hidden, 2 * act])  # mean and log-std heads
-    critic = macs([obs + act, *hidden, 1])
-    total = actor + (actor + 2 * critic) + 3 * 2 * critic + (3 * 2 * critic + 2 * actor)
-    return 2.0 * total * batch
-
-
-def matmul_flops_per_s(n: int, threads: int, repeats: int = 400) -> float:
-    """float32 n x n by n x n products, the networks' dominant shape at batch n."""
-    torch.set_num_threads(threads)
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    for _ in range(20):
-        a @ b
-    start = time.perf_counter()
-    for _ in range(repeats):
-        a @ b
-    return 2.0 * n**3 * repeats / (time.perf_counter() - start)
+PLAIN_SB3 = """
+import sys, torch, gymnasium, spotbench
+from stable_baselines3 import SAC
+torch.set_num_threads(1)
+env = gymnasium.make("spotbench/SpotMicro-v0")
+model = SAC("MlpPolicy", env, batch_size=256, learning_starts={starts}, train_freq=1, gradient_steps=1,
+            policy_kwargs={{"net_arch": [256, 256]}}, seed=0, verbose=0)
+model.learn({steps})
+"""
 
 
 def cpu_name() -> str:
@@ -167,78 +58,129 @@ def cpu_name() -> str:
     return names[0] if names else platform.machine()
 
 
+def commands(steps: int, starts: int, folder: Path) -> dict[str, list[str]]:
+    """The command lines compared, by name."""
+    spotbench = [sys.executable, "-m", "spotbench.cli", "train", "--algo", "sac", "--steps", str(steps)]
+    spotbench += ["--eval-every", str(steps), "--eval-episodes", "1", "--no-progress"]
+    spotbench += ["--set", f"learning_starts={starts}"]
+    local = resolve_precision("auto", "cpu")
+    return {
+        "plain SB3 SAC (float32)": [sys.executable, "-c", PLAIN_SB3.format(steps=steps, starts=starts)],
+        "spotbench train, update=sb3 (float32)": [*spotbench, "--set", "update=sb3", "--out", str(folder / "a")],
+        "spotbench train, update=lean float32": [
+            *spotbench,
+            "--set",
+            "precision=float32",
+            "--out",
+            str(folder / "b"),
+        ],
+        f"spotbench train (default: lean, {local})": [*spotbench, "--out", str(folder / "c")],
+    }
+
+
+def timed(command: list[str], core: int) -> float:
+    """Wall time of `command` run on core `core` alone (start-up included)."""
+    start = time.perf_counter()
+    subprocess.run(command, check=True, preexec_fn=lambda: os.sched_setaffinity(0, {core}))  # noqa: PLW1509
+    return time.perf_counter() - start
+
+
+def updates_per_s(update: str = "lean", precision: str = "auto", updates: int = 200, max_s: float = 30.0) -> float:
+    """Gradient updates alone (SAC's and CAPS's steps) on a buffer of `learning_starts` random
+    steps, with the given update and precision."""
+    from spotbench.train import runner
+
+    torch.set_num_threads(1)
+    spec = runner.TrainSpec.create(
+        "sac", SCENARIO, 0, 1_000_000, hyperparams={"update": update, "precision": precision}
+    )
+    model, env = runner._build(spec, spec.config, None)
+    try:
+        model.learn(spec.params.learning_starts + 1)
+        model.train(gradient_steps=10, batch_size=spec.params.batch_size)
+        done, start = 0, time.perf_counter()
+        while done < updates and time.perf_counter() - start < max_s:
+            model.train(gradient_steps=10, batch_size=spec.params.batch_size)
+            done += 10
+        return done / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def update_flops(obs: int, act: int, hidden: tuple[int, ...], batch: int) -> float:
+    """FLOPs of the matrix products of one SmoothSAC update (spotbench.train.sac_update), in
+    multiply-adds x 2. Per sample, an actor pass costs A and a critic pass C multiply-adds; a
+    backward pass costs 2 (weights and inputs) or 1 (inputs only) passes. SAC's step: the actor on
+    observations and next observations (2A), the two target critics (2C), the two critics forward
+    and back (6C), the actor's loss through the critics to the action (4C) and back through the
+    actor (2A); CAPS's step: the actor on three batches forward and back (9A)."""
+
+    def macs(sizes: list[int]) -> int:
+        return sum(a * b for a, b in zip(sizes, sizes[1:]))
+
+    actor = macs([obs, *hidden, 2 * act])
+    critic = macs([obs + act, *hidden, 1])
+    return 2.0 * batch * (13 * actor + 12 * critic)
+
+
+def matmul_flops_per_s(n: int, dtype: torch.dtype, repeats: int = 400) -> float:
+    """n x n by n x n products in `dtype` on one thread: the networks' dominant shape at batch n."""
+    torch.set_num_threads(1)
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    for _ in range(20):
+        a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2.0 * n**3 * repeats / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1200, help="timed env steps per candidate and repeat")
-    parser.add_argument("--max-seconds", type=float, default=60.0, help="cap on each candidate's timed part")
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=6000, help="env steps per command")
+    parser.add_argument("--repeats", type=int, default=2, help="turns each command takes (the best counts)")
+    parser.add_argument("--core", type=int, default=0, help="the one core every measurement runs on")
+    parser.add_argument("--smoke", action="store_true", help="a few hundred steps: check that it runs")
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args()
+    steps, starts, repeats = (300, 100, 1) if args.smoke else (args.steps, 1000, args.repeats)
+    os.sched_setaffinity(0, {args.core})
 
-    runs: dict[str, list[float]] = {c.name: [] for c in CANDIDATES}
-    collect: list[float] = []
-    for _ in range(args.repeats):
-        for c in CANDIDATES:
-            rate, timed, collect_rate = env_steps_per_s(c, args.steps, args.max_seconds)
-            runs[c.name].append(rate)
-            if c == CANDIDATES[0]:
-                collect.append(collect_rate)
-            print(f"  {c.name}: {rate:.1f} env steps/s over {timed} steps", flush=True)
-    best = {name: max(rates) for name, rates in runs.items()}
-    alone = {t: updates_per_s(t) for t in (1, 2)}
+    walls: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory(prefix="spotbench-sac-speed-") as tmp:
+        for turn in range(repeats):
+            for name, command in commands(steps, starts, Path(tmp) / str(turn)).items():
+                walls.setdefault(name, []).append(timed(command, args.core))
+                print(f"  {name}: {steps / walls[name][-1]:.1f} env steps/s", flush=True)
+    rates = {name: steps / min(w) for name, w in walls.items()}
+    plain = rates["plain SB3 SAC (float32)"]
+    print(
+        f"\nSAC, {steps} env steps per command ({starts} random first), start-up included, "
+        f"one core ({cpu_name()}), best of {repeats}:"
+    )
+    print(f"{'command':44} {'env steps/s':>11} {'vs plain SB3':>12}")
+    for name, rate in rates.items():
+        print(f"{name:44} {rate:11.1f} {rate / plain:11.2f}x")
+
     p = params_for("sac")
-    config = runner.env_config_for(SCENARIO)
-    env = runner._make_env(config)
-    obs, act = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
+    assert isinstance(p, SACParams)
+    obs, act = 16, 14
     flops = update_flops(obs, act, p.net_arch, p.batch_size)
-    mm = {t: matmul_flops_per_s(p.net_arch[0], t) for t in (1, 2)}
-
-    base = best["baseline"]
-    print(
-        f"\nSAC env steps/s, up to {args.steps} timed steps ({args.max_seconds:.0f} s at most) "
-        f"after {p.learning_starts} random ones, best of {args.repeats} ({cpu_name()}, {os.cpu_count()} cores):"
-    )
-    print(
-        f"{'candidate':10} {'threads':>7} {'train_freq':>10} {'grad_steps':>10} {'envs':>4} "
-        f"{'upd/step':>8} {'env steps/s':>11} {'vs baseline':>11}"
-    )
-    for c in CANDIDATES:
-        print(
-            f"{c.name:10} {c.threads:7d} {c.train_freq:10d} {c.gradient_steps:10d} {c.n_envs:4d} "
-            f"{c.updates_per_env_step:8.1f} {best[c.name]:11.1f} {best[c.name] / base:10.2f}x"
-        )
-    # Overlap: collection (its warm-up rate, random actions) on one core while the rest of a
-    # training step, the update, runs on the other.
-    step_s, collect_s = 1 / base, 1 / max(collect)
-    update_s = step_s - collect_s
-    print(f"updates alone: {alone[1]:.1f}/s (1 thread), {alone[2]:.1f}/s (2 threads)")
-    print(
-        f"one update: {flops / 1e9:.2f} GFLOP; {p.net_arch[0]}^3 float32 matmul: "
-        f"{mm[1] / 1e9:.0f} GFLOP/s (1 thread), {mm[2] / 1e9:.0f} GFLOP/s (2 threads)"
-    )
-    print(
-        f"  compute bound at 1 thread: {mm[1] / flops:.0f} updates/s; SB3 reaches {alone[1] * flops / mm[1]:.0%} of it"
-    )
-    print(
-        f"overlap bound (collection, {collect_s * 1e3:.1f} ms of a {step_s * 1e3:.1f} ms step, "
-        f"hidden behind the update on a second core): {step_s / max(update_s, collect_s):.2f}x"
-    )
+    precisions = {"float32": torch.float32} | ({"bfloat16": torch.bfloat16} if fast_bfloat16("cpu") else {})
+    mm = {name: matmul_flops_per_s(p.net_arch[0], dtype) for name, dtype in precisions.items()}
+    configs = [("sb3", "float32"), ("lean", "float32")] + [("lean", name) for name in precisions if name != "float32"]
+    alone = {f"{u} {prec}": updates_per_s(u, prec, updates=50 if args.smoke else 300) for u, prec in configs}
+    print(f"\nroofline: one update is {flops / 1e9:.2f} GFLOP of matrix products (batch {p.batch_size}, 2x256)")
+    for name, rate in mm.items():
+        print(f"  {p.net_arch[0]}^3 {name} product: {rate / 1e9:.0f} GFLOP/s -> at most {rate / flops:.0f} updates/s")
+    for name, rate in alone.items():
+        precision = name.split()[1]
+        bound = mm[precision] / flops
+        print(f"  updates alone, {name}: {rate:.1f}/s, {rate / bound:.0%} of the {precision} bound")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(
-                {
-                    "runs": runs,
-                    "best": best,
-                    "collect_env_steps_per_s": collect,
-                    "updates_alone": alone,
-                    "update_flops": flops,
-                    "matmul_flops_per_s": mm,
-                    "steps": args.steps,
-                },
-                f,
-                indent=2,
-            )
+        record = {"steps": steps, "env_steps_per_s": rates, "update_flops": flops}
+        record |= {"matmul_flops_per_s": mm, "updates_alone_per_s": alone, "cpu": cpu_name()}
+        Path(args.json).write_text(json.dumps(record, indent=2))
 
 
 if __name__ == "__main__":

@@ -82,7 +82,7 @@ def main() -> None:
             "ppo": (_rate("ppo", 16_384, args.workers, {}, folder), args.workers),
             "sac": (_rate("sac", 3_000, 1, {"learning_starts": 100}, folder), 1),
         }
-        bound = updates_per_s(threads=1)
+        bound = updates_per_s()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")

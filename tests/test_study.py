@@ -137,7 +137,6 @@ VERDICT_TINY = {
 def test_the_verdict_preset_is_two_scenarios_five_seeds_with_more_episodes_on_rough_ground(tmp_path):
     from spotbench.study.runner import plan
     from spotbench.study.spec import PRESETS, VERDICT_SAC_PRECISION, StudySpec
-    from spotbench.train.hyperparams import SACParams
 
     spec = PRESETS["verdict"]
     assert spec.scenarios == ["flat-contact", "rough-no-contact"]
@@ -149,8 +148,7 @@ def test_the_verdict_preset_is_two_scenarios_five_seeds_with_more_episodes_on_ro
         20,
     )
     assert spec.shareable
-    if "precision" in SACParams.__dataclass_fields__:  # (until SACParams has a precision, the spec names none)
-        assert spec.hyperparams == {"sac": {"precision": VERDICT_SAC_PRECISION}}
+    assert spec.hyperparams == {"sac": {"precision": VERDICT_SAC_PRECISION}}
     assert VERDICT_SAC_PRECISION != "auto"  # every machine that continues the study trains SAC alike
     jobs = plan(spec, tmp_path)
     assert len(jobs) == 2 + 3 * 2 * 5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,8 @@ from spotbench.train.hyperparams import ALGORITHMS
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """`--set n_delta=8 --set net_arch=[64,64]` -> {'n_delta': 8, 'net_arch': [64, 64]}."""
+    """`--set n_delta=8 --set net_arch=[64,64] --set update=sb3` -> {'n_delta': 8, 'net_arch': [64, 64],
+    'update': 'sb3'}."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -24,7 +26,9 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
-            raise UsageError(f"--set {key}: {value!r} is not a number, list or true/false") from None
+            if not re.fullmatch(r"[A-Za-z_][\w.-]*", value):
+                raise UsageError(f"--set {key}: {value!r} is not a number, list, true/false or a name") from None
+            out[key] = value  # a name, e.g. --set update=sb3
     return out
 
 

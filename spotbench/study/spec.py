@@ -57,7 +57,7 @@ from typing import Any
 
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, parse_scenario, scenario_name
-from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, SACParams, params_for
+from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
 
 VERDICT_SAC_PRECISION = "bfloat16"
 """SAC's precision in the verdict study: explicit, so that a machine that continues the study trains
@@ -167,11 +167,6 @@ class StudySpec:
             raise UsageError(f"{source} is not a valid study spec: {exc}") from None
 
 
-_VERDICT_HYPERPARAMS: dict[str, dict[str, Any]] = (
-    {"sac": {"precision": VERDICT_SAC_PRECISION}} if "precision" in SACParams.__dataclass_fields__ else {}
-)
-"""Table 1 (the defaults) with SAC's precision named; until SACParams has a precision, none is."""
-
 PRESETS: dict[str, StudySpec] = {
     "paper": StudySpec(
         preset="paper",
@@ -213,7 +208,7 @@ PRESETS: dict[str, StudySpec] = {
         final_episodes=20,
         final_episodes_by_terrain={"rough": 80},
         workers=1,
-        hyperparams=_VERDICT_HYPERPARAMS,
+        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
         shareable=True,
     ),
 }

@@ -96,6 +96,16 @@ class SACParams:
     target_entropy_per_action: float = -1.0
     """Not in Table 1: SB3's (and the original SAC's) target, -1 nat per action value, i.e. -14,
     holds each action's pre-tanh std near 0.09."""
+    update: str = "lean"
+    """Not in Table 1 (how, not what): "lean" computes SAC's and CAPS's steps with hand-written
+    gradients and stacked networks (spotbench.train.sac_update), "sb3" with SB3's own
+    `SAC.train` and autograd, today's exact float32 update. The same mathematics: in float32
+    the two agree to float rounding (tests/test_sac_update.py). MEASURED_LEAN"""
+    precision: str = "auto"
+    """Not in Table 1: the precision of the 256x256 products in the lean update: "bfloat16" where
+    the CPU has AMX or AVX-512 BF16 (spotbench.train.precision; "auto" resolves it, and a run's
+    config.json records the result), else "float32". Master weights, Adam, heads, targets and
+    losses stay float32. MEASURED_PRECISION"""
     initial_action_std: float = 0.2
     """Not in Table 1: the actor's initial std before tanh (SB3 starts near 1.0, which drowns the
     gait as it does for PPO). Set through the log-std head's bias, so SAC starts from the same

@@ -13,7 +13,7 @@ import platform
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -126,9 +126,12 @@ def _build_sac(p: SACParams, env: VecEnv, common: dict[str, Any]) -> BaseAlgorit
         temporal_smoothness=p.temporal_smoothness,
         spatial_smoothness=p.spatial_smoothness,
         spatial_sigma=p.spatial_sigma,
+        update=p.update,
+        precision=p.precision,
         ent_coef=f"auto_{p.initial_entropy_coefficient}",
         target_entropy=p.target_entropy_per_action * int(np.prod(env.action_space.shape)),
-        policy_kwargs={"net_arch": list(p.net_arch)},
+        # The lean update's Adam: SB3's optimizer with its fused kernel (one call per network).
+        policy_kwargs={"net_arch": list(p.net_arch), "optimizer_kwargs": {"fused": p.update == "lean"}},
         **common,
     )
     # Start where ARS (zero policy) and PPO (output layer scaled by 0.01) start: at the
@@ -356,6 +359,8 @@ class TrainSpec:
             raise UsageError(f"eval interval must be positive, got {eval_every}")
         config = env_config_for(scenario_id, horizon, **(env_overrides or {}))
         params = params_for(algo, hyperparams)
+        if isinstance(params, SACParams):
+            params = replace(params, precision=_sac_precision(params, device))
         if isinstance(params, ARSParams) and total_steps < _ars_update_cost(params, config):
             raise UsageError(
                 f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = "
@@ -559,6 +564,20 @@ def _finalize(run: RunDir, model: BaseAlgorithm, curve: LearningCurve) -> None:
     if normalizer is not None:
         normalizer.save(str(run.path / NORMALIZER_FILE))
     write_json(run.status, {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": curve.wall()})
+
+
+def _sac_precision(params: SACParams, device: str) -> str:
+    """The precision a SAC run trains at, resolved here so that config.json records it."""
+    from spotbench.train.precision import resolve_precision
+    from spotbench.train.sac import UPDATES
+
+    if params.update not in UPDATES:
+        raise UsageError(f"unknown SAC update {params.update!r}: choose one of {', '.join(UPDATES)}")
+    if params.update == "sb3":
+        if params.precision not in ("auto", "float32"):
+            raise UsageError(f"SB3's own SAC update runs in float32 only, got precision {params.precision!r}")
+        return "float32"
+    return resolve_precision(params.precision, device)
 
 
 def _ars_update_cost(params: ARSParams, config: EnvConfig) -> int:

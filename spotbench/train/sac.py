@@ -28,9 +28,11 @@ them; docs/ablation.md has the tables):
   SB3's n-step replay (SACParams.n_steps = 5, 100 ms) puts those rewards in the target, and SAC
   then learns (40 above the gait at 40 k steps).
 
-The critic and entropy updates are SB3's, unchanged; the smoothness terms take one more actor
-gradient step on their own batch after each of SB3's (alternating steps on the two losses, so
-that SB3's update need not be copied here).
+The critic and entropy updates are SB3's; the smoothness terms take one more actor gradient
+step on their own batch after each of SB3's (alternating steps on the two losses). `update`
+chooses who computes them: "sb3" runs SB3's own `SAC.train` in float32, "lean" the same steps
+written for the CPU in spotbench.train.sac_update, with the hidden layers' products in
+`precision` (SACParams says why and what it measured).
 """
 
 from __future__ import annotations
@@ -38,10 +40,13 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-import numpy as np
 import torch
 from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import ReplayBuffer
+
+from spotbench.train.precision import PRECISION_DTYPES
+from spotbench.train.sac_update import caps_batch, train_lean
+
+UPDATES = ("sb3", "lean")
 
 
 class SmoothSAC(SAC):
@@ -49,7 +54,8 @@ class SmoothSAC(SAC):
     rate for all), (1) the actor's and entropy coefficient's learning rates at 0 for the first
     `actor_delay` gradient steps and (2) CAPS smoothness steps on the actor, weights
     `temporal_smoothness` and `spatial_smoothness` (0, 0: none), perturbation `spatial_sigma` in
-    the units of the (normalized) observation."""
+    the units of the (normalized) observation, (3) its steps computed by `update` ("sb3" or
+    "lean") with the lean update's hidden layers in `precision` ("float32" or "bfloat16")."""
 
     def __init__(
         self,
@@ -59,21 +65,22 @@ class SmoothSAC(SAC):
         temporal_smoothness: float = 0.0,
         spatial_smoothness: float = 0.0,
         spatial_sigma: float = 0.1,
+        update: str = "sb3",
+        precision: str = "float32",
         **kwargs: Any,
     ) -> None:
+        if update not in UPDATES or precision not in PRECISION_DTYPES:
+            choices = f"{UPDATES}, {tuple(PRECISION_DTYPES)}"
+            raise ValueError(f"update {update!r}, precision {precision!r}: choose from {choices}")
+        if update == "sb3" and precision != "float32":
+            raise ValueError("SB3's own update runs in float32 only; reduced precision needs update='lean'")
+        self.update, self.precision = update, precision
         self.actor_delay = actor_delay
         self.actor_learning_rate = actor_learning_rate
         self.temporal_smoothness = temporal_smoothness
         self.spatial_smoothness = spatial_smoothness
         self.spatial_sigma = spatial_sigma
         super().__init__(*args, **kwargs)
-
-    def _setup_model(self) -> None:
-        with warnings.catch_warnings():
-            # A loaded model names its n-step buffer class, whose saved kwargs carry n_steps; SB3
-            # then warns that n_steps "is ignored", which is not so.
-            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored")
-            super()._setup_model()
 
     def _update_learning_rate(self, optimizers: Any) -> None:
         super()._update_learning_rate(optimizers)
@@ -85,6 +92,13 @@ class SmoothSAC(SAC):
             for optimizer in frozen:
                 for group in optimizer.param_groups:
                     group["lr"] = 0.0
+
+    def _setup_model(self) -> None:
+        with warnings.catch_warnings():
+            # A loaded model names its n-step buffer class, whose saved kwargs carry n_steps; SB3
+            # then warns that n_steps "is ignored", which is not so.
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored")
+            super()._setup_model()
 
     def _mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action (tanh of the Gaussian's mean) for a batch of observations."""
@@ -104,19 +118,29 @@ class SmoothSAC(SAC):
         return loss
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        if self.update == "lean":
+            self._train_lean(gradient_steps, batch_size)
+            return
         super().train(gradient_steps, batch_size)
         if self.temporal_smoothness <= 0 and self.spatial_smoothness <= 0:
             return
-        buffer = self.replay_buffer
-        assert buffer is not None
         losses = []
         for _ in range(gradient_steps):
-            # One-step transitions even from an n-step buffer: CAPS compares consecutive states.
-            indices = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
-            data = ReplayBuffer._get_samples(buffer, indices, env=self._vec_normalize_env)
-            loss = self.smoothness_loss(data.observations, data.next_observations)
+            loss = self.smoothness_loss(*caps_batch(self, batch_size))
             self.actor.optimizer.zero_grad()
             loss.backward()
             self.actor.optimizer.step()
             losses.append(loss.item())
         self.logger.record("train/smoothness_loss", sum(losses) / len(losses))
+
+    def _train_lean(self, gradient_steps: int, batch_size: int) -> None:
+        """SB3's bookkeeping around spotbench.train.sac_update's steps."""
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        self._update_learning_rate(optimizers + ([self.ent_coef_optimizer] if self.ent_coef_optimizer else []))
+        with torch.no_grad():
+            logs = train_lean(self, gradient_steps, batch_size, PRECISION_DTYPES[self.precision])
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for name, value in logs.items():
+            self.logger.record(f"train/{name}", value)
