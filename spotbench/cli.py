@@ -18,6 +18,38 @@ from spotbench.commands.options import HelpFormatter, positive_float, positive_i
 from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
 
+EXTRAS = {
+    **dict.fromkeys(("pybullet", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"), "sim"),
+    **dict.fromkeys(("torch", "stable_baselines3", "sb3_contrib"), "train"),
+    "ray": "ray",
+    "smbus2": "robot",
+}
+"""The extra (pyproject.toml) that installs each package a command may miss; the package itself
+needs numpy only, which is all the robot side imports."""
+TRAINING_COMMANDS = ("train", "evaluate", "study", "export", "deploy-check")
+"""Commands that load or train Stable-Baselines3 models: without the simulator they need [train],
+which brings it."""
+
+
+def missing_extra(exc: ModuleNotFoundError, command: str | None) -> str | None:
+    """The one-line error for a command run without the extra it needs (None: not ours)."""
+    package = (exc.name or "").split(".")[0]
+    extra = EXTRAS.get(package)
+    if extra is None:
+        return None
+    if extra == "sim" and command in TRAINING_COMMANDS:
+        extra = "train"
+    what = {
+        "sim": "the simulator, plots and statistics",
+        "train": "the simulator and the training stack",
+        "ray": "Ray",
+        "robot": "the servo board's I2C driver",
+    }
+    return (
+        f"`spotbench {command}` needs the extra [{extra}] ({what[extra]}), not installed here (no module {package!r}): "
+        f"pip install 'spotbench[{extra}]' (from a checkout: pip install -c constraints.txt '.[{extra}]')"
+    )
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error message instead of the usage block, and every option's
@@ -42,6 +74,8 @@ def _walk(args: argparse.Namespace) -> int:
         seed=args.seed,
         randomize=not args.nominal,
         gif=args.gif,
+        policy=args.policy,
+        gui=args.gui,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -81,7 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     walk = sub.add_parser(
-        "walk", help="run the open-loop Bezier trot (zero action) and report distance, speed, falls and reward terms"
+        "walk",
+        help=(
+            "run the open-loop Bezier trot (zero action), or a trained policy with --policy, and report distance, "
+            "speed, falls and reward terms"
+        ),
+    )
+    walk.add_argument(
+        "--policy",
+        type=Path,
+        metavar="PATH",
+        help=(
+            "walk this policy instead of the open-loop gait: a finished run directory, or an export "
+            "(spotbench export); its sensing and gait come with it"
+        ),
     )
     walk.add_argument("--terrain", choices=TERRAINS, default="flat", help="ground to walk on")
     walk.add_argument("--seconds", type=positive_float, default=10.0, help="episode length (s)")
@@ -92,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--nominal", action="store_true", help="turn domain randomization off")
     walk.add_argument("--gif", type=Path, help="write an animation of the first episode to this .gif file")
     walk.add_argument("--json", action="store_true", help="print a JSON object instead of a table")
+    walk.add_argument(
+        "--gui", action="store_true", help="show every episode in PyBullet's window, in real time (needs a display)"
+    )
     walk.set_defaults(func=_walk)
 
     bench = sub.add_parser("bench", help="environment steps/s and the share of it spent in PyBullet's physics")
@@ -119,9 +169,16 @@ def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    args = None
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
+    except ModuleNotFoundError as exc:
+        message = missing_extra(exc, getattr(args, "command", None))
+        if message is None:
+            raise
+        print(f"spotbench: error: {message}", file=sys.stderr)
+        return 2
     except UsageError as exc:
         print(f"spotbench: error: {exc}", file=sys.stderr)
         return 2

@@ -1,17 +1,16 @@
-"""`spotbench walk`: the open-loop Bezier trot, measured the way every policy is."""
+"""`spotbench walk`: the open-loop Bezier trot, or a trained policy (`--policy`), measured the way
+every policy is; as a table, JSON, a GIF or in PyBullet's window (spotbench/evaluate/watch.py)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from spotbench.envs.config import REWARD_TERMS, scenario
-from spotbench.envs.rollout import open_loop_policy, run_episode, summarize
-from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.envs.config import REWARD_TERMS
+from spotbench.envs.rollout import summarize
 from spotbench.errors import UsageError
-from spotbench.fileio import atomic_path
+from spotbench.evaluate.watch import OPEN_LOOP, load_walker, walk_episodes, write_gif
 
 
 def walk(
@@ -21,25 +20,22 @@ def walk(
     seed: int = 0,
     randomize: bool = True,
     gif: Path | None = None,
+    policy: Path | None = None,
+    gui: bool = False,
 ) -> dict:
-    """Run the zero-action gait for `episodes` episodes of `seconds` and return per-episode and
-    mean figures. With `gif`, the first episode is rendered to an animated GIF."""
+    """Run the zero-action gait, or the policy at `policy` (a run directory or an export), for
+    `episodes` episodes of `seconds` and return per-episode and mean figures. With `gif`, the
+    first episode is rendered to an animated GIF; with `gui`, every episode plays in PyBullet's
+    window in real time."""
     if gif is not None and gif.suffix.lower() != ".gif":
         raise UsageError(f"--gif must name a .gif file, got {gif}")
-    config = scenario(terrain, randomize=randomize)
-    config = replace(config, horizon=max(1, int(round(seconds / config.control_dt))))
-    env = SpotMicroEnv(config=config, render_mode="rgb_array" if gif else None)
-    policy = open_loop_policy()
-    rows = []
-    try:
-        for i in range(episodes):
-            frames: list | None = [] if (gif is not None and i == 0) else None
-            m = run_episode(env, policy, seed=seed + i, frames=frames)
-            rows.append(m)
-            if frames:
-                _write_gif(gif, frames[::2], fps=int(round(0.5 / env.dt)))
-    finally:
-        env.close()
+    if gif is not None and gui:
+        raise UsageError("--gif and --gui: choose one (the GIF is rendered off-screen)")
+    walker = load_walker(policy)
+    frames: list[np.ndarray] | None = [] if gif is not None else None
+    rows = walk_episodes(walker, terrain, seconds, episodes, seed, randomize, frames=frames, gui=gui)
+    if gif is not None and frames:
+        write_gif(gif, frames, walker.env_config(terrain, randomize).control_dt)
     per_episode = [
         {
             "seed": seed + i,
@@ -53,6 +49,8 @@ def walk(
     ]
     summary = summarize(rows)
     return {
+        "policy": walker.label,
+        "policy_path": str(policy) if policy is not None else None,
         "terrain": terrain,
         "randomize": randomize,
         "seconds": seconds,
@@ -65,16 +63,10 @@ def walk(
     }
 
 
-def _write_gif(path: Path, frames: list[np.ndarray], fps: int) -> None:
-    import imageio.v3 as iio
-
-    with atomic_path(path) as tmp:
-        iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=int(1000 / fps), loop=0)
-
-
 def print_walk(result: dict) -> None:
+    what = "open-loop trot" if result["policy"] == OPEN_LOOP else f"policy {result['policy']} ({result['policy_path']})"
     print(
-        f"open-loop trot on {result['terrain']} terrain, {result['seconds']:g} s episodes, "
+        f"{what} on {result['terrain']} terrain, {result['seconds']:g} s episodes, "
         f"randomization {'on' if result['randomize'] else 'off'}"
     )
     print(

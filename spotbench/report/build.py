@@ -20,6 +20,7 @@ from spotbench.report import figures
 from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, references, tasks
 from spotbench.report.budget import budget_note, trend
 from spotbench.report.data import StudyData, cross_condition, load_study, own_condition
+from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import table as _table
 from spotbench.report.provenance import code_lines, describe, different_code
 from spotbench.report.stats import (
@@ -625,6 +626,7 @@ SECTIONS: tuple[Section, ...] = (
     _learning_curves,
     _budget,
     _final_performance,
+    gait_strip,  # only for studies whose runs keep an export (report/gaits.py)
     _per_seed,
     _improvement,
     _stability,

@@ -66,6 +66,8 @@ class RayExecutor:
     """Jobs as Ray tasks on a local instance (address None) or a cluster ('auto', HOST:PORT)."""
 
     def __init__(self, address: str | None = None, max_retries: int = 3) -> None:
+        import ray  # noqa: F401  (without the ray extra: the CLI's one-line error, before anything is written)
+
         self.address, self.max_retries = resolve_address(address), max_retries
 
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:

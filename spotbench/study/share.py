@@ -8,9 +8,9 @@ with its replay buffer, the model snapshots. A pruned run still reads as finishe
 status.json says so), is never retrained or rewritten, and the report reads only what is kept.
 
 The study directory's .gitignore (GITIGNORE) admits only the file types a study writes that
-carry no code (JSON, CSV, Markdown, PNG, the export's .npz, which is read with allow_pickle=False),
-so that `git add STUDY_DIR` cannot pick up a pickle, a lock or a half-written file, even of a run
-still in progress.
+carry no code (JSON, CSV, Markdown, PNG, the report's GIFs, the export's .npz, which is read with
+allow_pickle=False), so that `git add STUDY_DIR` cannot pick up a pickle, a lock or a half-written
+file, even of a run still in progress.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ GITIGNORE = """\
 !*.csv
 !*.md
 !*.png
+!*.gif
 !*.npz
 *.tmp
 *.old
