@@ -27,7 +27,7 @@ SMALL = {
 
 
 def _exports(folder: Path) -> list[Path]:
-    from spotbench.commands.export import export_run
+    from spotbench.train.export import export_run
     from spotbench.train.runner import train
 
     out = []

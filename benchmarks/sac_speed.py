@@ -88,13 +88,12 @@ def timed(command: list[str], core: int) -> float:
 def updates_per_s(update: str = "lean", precision: str = "auto", updates: int = 200, max_s: float = 30.0) -> float:
     """Gradient updates alone (SAC's and CAPS's steps) on a buffer of `learning_starts` random
     steps, with the given update and precision."""
-    from spotbench.train import runner
+    from spotbench.train.builders import build
+    from spotbench.train.spec import TrainSpec
 
     torch.set_num_threads(1)
-    spec = runner.TrainSpec.create(
-        "sac", SCENARIO, 0, 1_000_000, hyperparams={"update": update, "precision": precision}
-    )
-    model, env = runner._build(spec, spec.config, None)
+    spec = TrainSpec.create("sac", SCENARIO, 0, 1_000_000, hyperparams={"update": update, "precision": precision})
+    model, env = build(spec, spec.config, None)
     try:
         model.learn(spec.params.learning_starts + 1)
         model.train(gradient_steps=10, batch_size=spec.params.batch_size)

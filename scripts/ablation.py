@@ -26,7 +26,8 @@ from spotbench.gait.bezier import GaitConfig
 from spotbench.seeds import HELD_OUT, block
 from spotbench.train.hyperparams import params_for
 from spotbench.train.policies import load_policy
-from spotbench.train.runner import json_round_trip, train
+from spotbench.train.runner import train
+from spotbench.train.spec import json_round_trip
 
 SCENARIO = "flat-contact"
 TABLE1 = {"normalize_observations": False, "initial_action_std": 0.2}

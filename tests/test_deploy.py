@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 
 from spotbench.cli import main
 from spotbench.commands.deploy_check import deploy_check
-from spotbench.commands.export import export_run
 from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibration, pca9685
 from spotbench.deploy.bundle import ARRAYS_FILE, CALIBRATION_FILE, SPEC_FILE, sha256
 from spotbench.deploy.calibration import DS3218_US_PER_RAD, JOINT_NAMES
@@ -28,6 +27,7 @@ from spotbench.envs.config import env_config_for
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.gait.bezier import GaitConfig
 from spotbench.robot import spec
+from spotbench.train.export import export_run
 from spotbench.train.policies import NORMALIZER_FILE, load_policy
 from spotbench.train.runner import train
 

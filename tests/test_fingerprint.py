@@ -23,7 +23,8 @@ from spotbench.train.fingerprint import (
     trainer_fingerprint,
 )
 from spotbench.train.hyperparams import params_for
-from spotbench.train.runner import TrainSpec, train
+from spotbench.train.runner import train
+from spotbench.train.spec import TrainSpec
 
 
 @pytest.fixture(scope="module")

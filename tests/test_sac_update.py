@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import torch
 
-from spotbench.train.runner import TrainSpec, _build
+from spotbench.train.builders import build
+from spotbench.train.spec import TrainSpec
 
 STEPS = 3
 
@@ -33,7 +34,7 @@ def filled():
         horizon=50,
         hyperparams={"learning_starts": 400, "buffer_size": 2000, "actor_delay": 0, "update": "sb3"},
     )
-    model, env = _build(spec, spec.config, None)
+    model, env = build(spec, spec.config, None)
     model.learn(400)
     state = {
         "policy": copy.deepcopy(model.policy.state_dict()),

@@ -246,11 +246,12 @@ def test_table1_arrives_in_the_objects_that_train():
     workers, SAC's initial entropy coefficient, tau, batch and initial std, ARS's directions."""
     import torch
 
-    from spotbench.train.runner import TrainSpec, _build
+    from spotbench.train.builders import build
+    from spotbench.train.spec import TrainSpec
 
     for algo, workers in (("ppo", 2), ("sac", 1), ("ars", 1)):
         spec = TrainSpec.create(algo, "flat-contact", 0, 200_000, workers=workers, horizon=50)
-        model, env = _build(spec, spec.config, None)
+        model, env = build(spec, spec.config, None)
         try:
             if algo == "ppo":
                 assert model.n_steps * model.n_envs == 2048 and model.n_envs == 2
@@ -274,7 +275,8 @@ def test_sacs_actor_waits_for_its_critic():
     actor (and entropy coefficient) do not move; with no delay the actor moves at once."""
     import torch
 
-    from spotbench.train.runner import TrainSpec, _build
+    from spotbench.train.builders import build
+    from spotbench.train.spec import TrainSpec
 
     moved = {}
     for delay in (10_000, 0):
@@ -286,7 +288,7 @@ def test_sacs_actor_waits_for_its_critic():
             horizon=50,
             hyperparams={"learning_starts": 100, "buffer_size": 2000, "actor_delay": delay},
         )
-        model, env = _build(spec, spec.config, None)
+        model, env = build(spec, spec.config, None)
         try:
             actor = [p.detach().clone() for p in model.actor.parameters()]
             critic = [p.detach().clone() for p in model.critic.parameters()]
@@ -309,7 +311,8 @@ def test_sacs_smoothness_terms_make_the_deterministic_actor_smoother():
     same seed and data; the actor keeps its own learning rate, the critic Table 1's."""
     import torch
 
-    from spotbench.train.runner import TrainSpec, _build
+    from spotbench.train.builders import build
+    from spotbench.train.spec import TrainSpec
 
     jitter = {}
     for weight in (0.0, 30.0):
@@ -322,7 +325,7 @@ def test_sacs_smoothness_terms_make_the_deterministic_actor_smoother():
             "spatial_smoothness": weight,
         }
         spec = TrainSpec.create("sac", "flat-contact", 0, 1000, horizon=50, hyperparams=hyper)
-        model, env = _build(spec, spec.config, None)
+        model, env = build(spec, spec.config, None)
         try:
             model.learn(500)
             assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)

@@ -149,7 +149,8 @@ def _train(job: Job, device: str) -> list[str]:
     from nothing, so that its config.json says what trained it. A finished run is left alone."""
     from spotbench.fileio import read_json
     from spotbench.train.rundir import RunDir
-    from spotbench.train.runner import TrainSpec, json_round_trip, run_training
+    from spotbench.train.runner import run_training
+    from spotbench.train.spec import TrainSpec, json_round_trip
 
     spec = TrainSpec.create(
         job.algo,
