@@ -19,7 +19,7 @@ from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
 
 EXTRAS = {
-    **dict.fromkeys(("pybullet", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"), "sim"),
+    **dict.fromkeys(("pybullet", "mujoco", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"), "sim"),
     **dict.fromkeys(("torch", "stable_baselines3", "sb3_contrib"), "train"),
     "ray": "ray",
     "smbus2": "robot",

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SIM = {"pybullet", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"}
+SIM = {"pybullet", "mujoco", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"}
 TRAINING = {"torch", "stable-baselines3", "sb3-contrib"}
 
 

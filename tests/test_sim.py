@@ -192,7 +192,7 @@ def test_randomization_lands_in_pybullet_and_follows_the_seed():
     env = SpotMicroEnv(randomize=True)
     other = SpotMicroEnv(randomize=True)
     try:
-        c, robot = env.world.client, env.robot
+        c, robot = env.world.client, env.world.robot
         draws = []
         for episode in range(4):
             env.reset(seed=100 + episode)

@@ -20,7 +20,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.gait.bezier import GaitConfig
 from spotbench.scenarios import parse_scenario
-from spotbench.sim.config import PhysicsConfig, TerrainConfig
+from spotbench.sim.config import DEFAULT_ENGINE, PhysicsConfig, TerrainConfig, check_engine
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
 
@@ -97,8 +97,13 @@ class EnvConfig:
     termination: TerminationConfig = field(default_factory=TerminationConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    engine: str = DEFAULT_ENGINE
+    """The physics engine (spotbench.sim.config.ENGINES): "pybullet", the default, or "mujoco".
+    The same robot, servo chip, sensors, randomization, terrain, reward and termination in both;
+    nothing above spotbench.sim knows which one runs."""
 
     def __post_init__(self) -> None:
+        check_engine(self.engine)
         ratio = self.control_dt / self.physics.dt
         if self.control_dt <= 0 or abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(

@@ -26,9 +26,9 @@ from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
-from spotbench.sim.bullet import pb
+from spotbench.sim.engine import make_world
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
-from spotbench.sim.world import RobotState, World
+from spotbench.sim.state import RobotState
 
 IMU_DIM = 8
 PAPER_OBS_DIM = IMU_DIM + 2 * NUM_LEGS
@@ -155,9 +155,7 @@ class SpotMicroEnv(gym.Env):
         self.dt = cfg.control_dt
         """Control period in seconds (one env step)."""
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
-        self.world = World(cfg.terrain, cfg.physics, gui=render_mode == "human")
-        self.bullet = self.world.bullet
-        self.robot = self.world.robot
+        self.world = make_world(cfg.engine, cfg.terrain, cfg.physics, gui=render_mode == "human")
         self.gait = BezierGait(cfg.gait)
         self.action_filter = ActionFilter(cfg.gait.action_filter_hz, cfg.control_dt, ACTION_DIM)
         self.imu = Imu(cfg.noise)
@@ -267,14 +265,7 @@ class SpotMicroEnv(gym.Env):
         if self.render_mode is None:
             return None
         pos = self._state.position.tolist() if hasattr(self, "_state") else [0.0, 0.0, 0.0]
-        c = self.world.client
-        if self.render_mode == "human":
-            pb.resetDebugVisualizerCamera(0.8, 45, -25, pos, physicsClientId=c)
-            return None
-        view = pb.computeViewMatrixFromYawPitchRoll(pos, 0.8, 60, -20, 0, 2, physicsClientId=c)
-        proj = pb.computeProjectionMatrixFOV(60, 4 / 3, 0.05, 10.0, physicsClientId=c)
-        _, _, rgba, _, _ = pb.getCameraImage(320, 240, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=c)
-        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
+        return self.world.render(self.render_mode, pos)
 
     def close(self) -> None:
         self.world.close()

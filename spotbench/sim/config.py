@@ -7,6 +7,18 @@ from dataclasses import dataclass
 
 from spotbench.scenarios import TERRAINS as TERRAIN_KINDS
 
+ENGINES: tuple[str, ...] = ("pybullet", "mujoco")
+"""The physics engines behind the one environment (spotbench.sim.engine): PyBullet, the default, and
+MuJoCo, for sim-to-sim transfer and speed."""
+DEFAULT_ENGINE = "pybullet"
+
+
+def check_engine(engine: str) -> str:
+    """`engine` if it is one of ENGINES; a ValueError naming it otherwise."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    return engine
+
 
 @dataclass(frozen=True)
 class PhysicsConfig:

@@ -10,8 +10,6 @@ step it reads everything the environment needs in one `RobotState`.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,6 +20,7 @@ from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.quiet import silenced
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
+from spotbench.sim.state import RobotState, contact_slip_speed
 from spotbench.sim.terrain import Terrain
 
 _PARKING = [0.0, 0.0, 1.0e3]
@@ -29,50 +28,10 @@ _PARKING = [0.0, 0.0, 1.0e3]
 manifolds (and their warm-start impulses) before the robot is placed for the new episode."""
 
 
-@dataclass(frozen=True)
-class RobotState:
-    """Everything read from the simulator at one instant, in one pass (world frame unless said)."""
-
-    position: np.ndarray
-    """Base position (3)."""
-    orientation: np.ndarray
-    """Base quaternion (x y z w)."""
-    rotation: np.ndarray
-    """Body-to-world rotation matrix (3, 3)."""
-    linear_velocity: np.ndarray
-    angular_velocity: np.ndarray
-    joint_angles: np.ndarray
-    """(12), leg-major."""
-    joint_speeds: np.ndarray
-    foot_contact: np.ndarray
-    """(4) bool: the foot presses on the ground (positive normal force)."""
-    foot_slip: np.ndarray
-    """(4) tangential speed of each pressing foot's contact point, v + w x r (m/s); 0 in the air.
-    A foot that rolls without sliding has none."""
-    body_contact: bool
-    """A link other than a foot touches the ground (a fall)."""
-
-
-def contact_slip_speed(
-    centre: Sequence[float],
-    velocity: Sequence[float],
-    angular_velocity: Sequence[float],
-    point: Sequence[float],
-    normal: Sequence[float],
-) -> float:
-    """Tangential speed of a body's material point at `point` (world), for a body whose centre of
-    mass at `centre` moves with `velocity` and `angular_velocity`: |v_t| of v + w x r, r = point -
-    centre, with the component along the contact normal removed. A rolling foot's contact point
-    is at rest; its centre is not."""
-    v, w = velocity, angular_velocity
-    r = [point[k] - centre[k] for k in range(3)]
-    vc = [v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2], v[2] + w[0] * r[1] - w[1] * r[0]]
-    along = vc[0] * normal[0] + vc[1] * normal[1] + vc[2] * normal[2]
-    return sum((vc[k] - along * normal[k]) ** 2 for k in range(3)) ** 0.5
-
-
 class World:
     """The simulated robot on its ground, in its own PyBullet client."""
+
+    engine = "pybullet"
 
     def __init__(self, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False) -> None:
         with silenced():
@@ -253,6 +212,18 @@ class World:
             servos.tick()
         self.physics_time += physics
         return energy
+
+    def render(self, mode: str, target: list[float]) -> np.ndarray | None:
+        """Point the GUI's camera at `target` ('human'), or return a 240x320 RGB image of it
+        ('rgb_array', PyBullet's software renderer)."""
+        c = self.client
+        if mode == "human":
+            pb.resetDebugVisualizerCamera(0.8, 45, -25, target, physicsClientId=c)
+            return None
+        view = pb.computeViewMatrixFromYawPitchRoll(target, 0.8, 60, -20, 0, 2, physicsClientId=c)
+        proj = pb.computeProjectionMatrixFOV(60, 4 / 3, 0.05, 10.0, physicsClientId=c)
+        _, _, rgba, _, _ = pb.getCameraImage(320, 240, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=c)
+        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
 
     def close(self) -> None:
         """Disconnect through the BulletClient, which marks itself closed: a bare disconnect would

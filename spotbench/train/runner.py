@@ -20,6 +20,7 @@ from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
+from spotbench.sim.config import DEFAULT_ENGINE
 from spotbench.train.builders import build, load_checkpoint, training_env
 from spotbench.train.curve import LearningCurve
 from spotbench.train.hyperparams import ARSParams, SACParams
@@ -34,6 +35,8 @@ def _prepare(spec: TrainSpec, run: RunDir, resume: bool, force: bool) -> None:
     state = run.state()
     if run.config.is_file() and not force and state != "new":
         previous = read_json(run.config, keys=RESUME_KEYS, what="a run's config.json")
+        if isinstance(previous.get("env"), dict):  # recorded before the env had an engine: PyBullet's
+            previous["env"].setdefault("engine", DEFAULT_ENGINE)
         record = json_round_trip(spec.record())
         for key in RESUME_KEYS:
             if previous.get(key) != record[key]:
