@@ -17,6 +17,7 @@ from spotbench import __version__
 from spotbench.commands.options import HelpFormatter, positive_float, positive_int, seed, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
+from spotbench.sim.config import DEFAULT_ENGINE, ENGINES
 
 EXTRAS = {
     **dict.fromkeys(("pybullet", "mujoco", "gymnasium", "matplotlib", "scipy", "imageio", "tqdm"), "sim"),
@@ -90,18 +91,25 @@ def _walk(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from spotbench.envs.benchmark import measure
 
-    rows = [measure(terrain, steps=args.steps).as_dict() for terrain in args.terrains]
+    rows = [
+        measure(terrain, steps=args.steps, engine=engine).as_dict()
+        for engine in args.engine
+        for terrain in args.terrains
+    ]
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print(f"{'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} {'physics limit':>14}")
+        print(
+            f"{'engine':8} {'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} "
+            f"{'physics limit':>14}"
+        )
         for r in rows:
             print(
-                f"{r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} "
+                f"{r['engine']:8} {r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} "
                 f"{r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}"
             )
         print(
-            "(physics share: wall time inside stepSimulation, timed in the env; "
+            "(physics share: wall time inside the engine's step, timed in the env; "
             "limit: env steps/s if Python cost nothing)"
         )
     return 0
@@ -147,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="environment steps/s and the share of it spent in PyBullet's physics")
     bench.add_argument("--terrains", nargs="+", choices=TERRAINS, default=list(TERRAINS), help="terrains to time")
     bench.add_argument("--steps", type=step_count, default=3000, help="control steps timed per terrain")
+    bench.add_argument(
+        "--engine", nargs="+", choices=ENGINES, default=[DEFAULT_ENGINE], help="physics engines to time, side by side"
+    )
     bench.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     bench.set_defaults(func=_bench)
 

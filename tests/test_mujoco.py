@@ -253,3 +253,47 @@ def test_the_same_servo_gives_pybullets_step_response_where_the_armature_sits_al
         assert exact_over == pytest.approx(over_pb, abs=0.02)
     else:
         assert 0.8 * rise_pb < exact_rise < rise_pb
+
+
+SMOKE = {
+    "ars": ({"n_delta": 2, "n_top": 1}, 160),
+    "sac": ({"learning_starts": 100, "buffer_size": 2000, "checkpoint_every": 400}, 300),
+    "ppo": ({"rollout_length": 128, "batch_size": 64}, 256),
+}
+
+
+@pytest.mark.parametrize("algo", sorted(SMOKE))
+def test_each_algorithm_trains_a_few_hundred_steps_in_mujoco(tmp_path, algo):
+    from spotbench.fileio import read_json
+    from spotbench.train.rundir import RunDir
+    from spotbench.train.runner import train
+
+    overrides, steps = SMOKE[algo]
+    run = train(
+        algo,
+        "flat-contact",
+        0,
+        steps,
+        tmp_path / algo,
+        workers=1,
+        eval_every=steps,
+        eval_episodes=1,
+        horizon=20,
+        hyperparams=overrides,
+        env_overrides={"engine": "mujoco"},
+        progress=False,
+    )
+    config = read_json(run / "config.json")
+    assert config["env"]["engine"] == "mujoco"
+    assert RunDir(run).state() == "finished"
+
+
+def test_bench_times_both_engines_side_by_side(capsys):
+    import json
+
+    from spotbench.cli import main
+
+    assert main(["bench", "--engine", "pybullet", "mujoco", "--terrains", "flat", "--steps", "40", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["engine"] for r in rows] == ["pybullet", "mujoco"]
+    assert all(r["env_steps_per_s"] > 0 and 0.0 < r["physics_share"] < 1.0 for r in rows)

@@ -1,9 +1,10 @@
 """Throughput of the environment, and the share of it that is physics.
 
-The denominator is honest by construction: the world times every `stepSimulation` call it makes
-(World.physics_time), so the physics share is measured inside the very environment, on the very
-trajectory, with nothing replayed. The rest of the wall time is the Python layer: servo chip,
-sensors, gait, IK, reward, resets.
+The denominator is honest by construction: the world times every call into its engine's step
+(World.physics_time: PyBullet's stepSimulation, MuJoCo's mj_step and the mj_forward that reads its
+state), so the physics share is measured inside the very environment, on the very trajectory, with
+nothing replayed. The rest of the wall time is the Python layer: servo chip, sensors, gait, IK,
+reward, resets.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ class Throughput:
     physics_share: float
     """Fraction of the env's wall time spent inside stepSimulation."""
     control_dt: float
+    engine: str = "pybullet"
 
     @property
     def real_time_factor(self) -> float:
@@ -42,10 +44,10 @@ class Throughput:
         }
 
 
-def measure(terrain: str, steps: int = 3000, seed: int = 0) -> Throughput:
+def measure(terrain: str, steps: int = 3000, seed: int = 0, engine: str = "pybullet") -> Throughput:
     """Env steps/s of the open-loop gait with randomization on, resets included, and the share of
-    that time spent in PyBullet's stepSimulation."""
-    env = SpotMicroEnv(terrain=terrain, randomize=True)
+    that time spent inside the physics engine's step."""
+    env = SpotMicroEnv(terrain=terrain, randomize=True, engine=engine)
     try:
         action = np.zeros(env.action_space.shape)
         env.reset(seed=seed)
@@ -56,6 +58,6 @@ def measure(terrain: str, steps: int = 3000, seed: int = 0) -> Throughput:
             if terminated or truncated:
                 env.reset()
         wall = time.perf_counter() - t0
-        return Throughput(terrain, steps / wall, env.world.physics_time / wall, env.dt)
+        return Throughput(terrain, steps / wall, env.world.physics_time / wall, env.dt, engine)
     finally:
         env.close()

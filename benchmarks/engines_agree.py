@@ -1,0 +1,137 @@
+"""PyBullet and MuJoCo side by side on what the environment's users see (issue 18):
+
+    python benchmarks/engines_agree.py [--episodes 10] [--seconds 10] [--json out.json]
+
+1. The servo's step response (FL abduction, hip and knee, the base held in the air): rise time
+   (10 to 90 %) and overshoot in PyBullet, in MuJoCo with its exact joint armature (the default),
+   and in MuJoCo with the armature carried on the child links as PyBullet must carry it.
+2. The open-loop gait (zero action), randomized, on flat and rough ground, seeds 0..episodes-1 in
+   each engine (the same physics draws and the same ground for a seed): mean forward speed, falls,
+   mean slip and mean |pitch|.
+
+The numbers of docs/simulator.md come from this script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from spotbench.envs.spot_env import SpotMicroEnv  # noqa: E402
+from spotbench.robot import kinematics  # noqa: E402
+from spotbench.sim.config import PhysicsConfig, TerrainConfig  # noqa: E402
+
+VARIANTS = ("pybullet", "mujoco", "mujoco, armature on links")
+STEPS = [("abduction", 0, 0.2), ("hip", 1, 0.5), ("knee", 2, -0.8)]
+
+
+def _world(variant: str):
+    if variant == "pybullet":
+        import pybullet as pb
+
+        from spotbench.sim.world import World
+
+        world = World(TerrainConfig(), PhysicsConfig())
+        world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), kinematics.stand_angles())
+        pb.createConstraint(
+            world.robot, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0.6], physicsClientId=world.client
+        )
+        return world
+    from spotbench.sim.mujoco_world import MujocoWorld
+
+    world = MujocoWorld(TerrainConfig(), PhysicsConfig(), fixed_base=0.6)
+    if variant != "mujoco":
+        world.armature_on_links()
+    return world
+
+
+def step_response(variant: str, joint: int, step: float) -> dict[str, float]:
+    world = _world(variant)
+    try:
+        stand = kinematics.stand_angles()
+        world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), stand)
+        world.step(300)
+        target = stand.copy()
+        target[joint] += step
+        world.command(target)
+        start = world.state().joint_angles[joint]
+        angles = []
+        for _ in range(250):
+            world.step(1)
+            angles.append(world.state().joint_angles[joint])
+        r = (np.array(angles) - start) / step
+        rise = (int(np.argmax(r >= 0.9)) - int(np.argmax(r >= 0.1))) * world.physics.dt
+        return {"rise_s": rise, "overshoot": float(r.max() - 1.0)}
+    finally:
+        world.close()
+
+
+def gait(variant: str, terrain: str, episodes: int, seconds: float) -> dict[str, float]:
+    engine = "pybullet" if variant == "pybullet" else "mujoco"
+    env = SpotMicroEnv(terrain=terrain, randomize=True, engine=engine, horizon=int(round(seconds / 0.02)))
+    if variant == "mujoco, armature on links":
+        env.world.armature_on_links()
+    speeds, falls, slips, pitches = [], 0, [], []
+    try:
+        for seed in range(episodes):
+            env.reset(seed=seed)
+            slip = pitch = 0.0
+            steps = 0
+            while True:
+                _, _, terminated, truncated, info = env.step(np.zeros(14))
+                steps += 1
+                slip += info["metrics"]["slip_speed"]
+                pitch += abs(info["metrics"]["pitch"])
+                if terminated or truncated:
+                    break
+            falls += bool(info["fell"])
+            speeds.append(info["metrics"]["distance"] / (steps * env.dt))
+            slips.append(slip / steps)
+            pitches.append(pitch / steps)
+    finally:
+        env.close()
+    return {
+        "speed": float(np.mean(speeds)),
+        "speed_se": float(np.std(speeds, ddof=1) / np.sqrt(len(speeds))) if len(speeds) > 1 else 0.0,
+        "falls": falls,
+        "slip": float(np.mean(slips)),
+        "abs_pitch": float(np.mean(pitches)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    out: dict = {"step_response": {}, "gait": {}}
+    print(f"{'servo step':16} " + " ".join(f"{v:>30}" for v in VARIANTS))
+    for name, joint, step in STEPS:
+        rows = {v: step_response(v, joint, step) for v in VARIANTS}
+        out["step_response"][name] = rows
+        cells = " ".join(f"{r['rise_s'] * 1e3:14.0f} ms {r['overshoot'] * 100:9.1f} %  " for r in rows.values())
+        print(f"{name + f' {step:+.1f} rad':16} {cells}")
+    print(f"\n{'open-loop gait':16} " + " ".join(f"{v:>30}" for v in VARIANTS))
+    for terrain in ("flat", "rough"):
+        rows = {v: gait(v, terrain, args.episodes, args.seconds) for v in VARIANTS}
+        out["gait"][terrain] = rows
+        cells = " ".join(
+            f"{r['speed']:7.3f}±{r['speed_se']:.3f} m/s {r['falls']:2d} falls slip {r['slip']:.3f}"
+            for r in rows.values()
+        )
+        print(f"{terrain:16} {cells}")
+        base = rows["pybullet"]["speed"]
+        print(f"{'':16} " + " ".join(f"{(r['speed'] / base - 1) * 100:+29.1f}%" for r in rows.values()))
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
