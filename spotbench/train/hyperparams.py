@@ -100,12 +100,17 @@ class SACParams:
     """Not in Table 1 (how, not what): "lean" computes SAC's and CAPS's steps with hand-written
     gradients and stacked networks (spotbench.train.sac_update), "sb3" with SB3's own
     `SAC.train` and autograd, today's exact float32 update. The same mathematics: in float32
-    the two agree to float rounding (tests/test_sac_update.py). MEASURED_LEAN"""
+    the two agree to float rounding (tests/test_sac_update.py). Measured side by side on one core
+    by benchmarks/sac_speed.py (README, "Faster SAC"); with bfloat16 the lean update is what makes
+    the study's SAC at least as fast as plain SB3 SAC despite CAPS's extra actor step."""
     precision: str = "auto"
     """Not in Table 1: the precision of the 256x256 products in the lean update: "bfloat16" where
     the CPU has AMX or AVX-512 BF16 (spotbench.train.precision; "auto" resolves it, and a run's
     config.json records the result), else "float32". Master weights, Adam, heads, targets and
-    losses stay float32. MEASURED_PRECISION"""
+    losses stay float32. Measured with the other changes, 40 k steps, the ablation's 12 held-out
+    seeds (docs/ablation.md): bfloat16 +33.4 above the open-loop gait (2 SE 18.9), today's exact
+    float32 SB3 update +40.0 (2 SE 20.5): within each other's intervals; step change 0.033
+    against 0.035."""
     initial_action_std: float = 0.2
     """Not in Table 1: the actor's initial std before tanh (SB3 starts near 1.0, which drowns the
     gait as it does for PPO). Set through the log-std head's bias, so SAC starts from the same
