@@ -77,6 +77,7 @@ def _walk(args: argparse.Namespace) -> int:
         gif=args.gif,
         policy=args.policy,
         gui=args.gui,
+        engine=args.engine,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -145,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=seed, default=0, help="seed of the first episode (terrain, physics draw, sensor noise)"
     )
     walk.add_argument("--nominal", action="store_true", help="turn domain randomization off")
+    walk.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="physics engine (default: the one the policy was trained in; pybullet for the open-loop gait)",
+    )
     walk.add_argument("--gif", type=Path, help="write an animation of the first episode to this .gif file")
     walk.add_argument("--json", action="store_true", help="print a JSON object instead of a table")
     walk.add_argument(

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from spotbench.commands.options import positive_int
 from spotbench.scenarios import SENSING, TERRAINS
+from spotbench.sim.config import ENGINES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,11 +19,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--sensing", choices=SENSING, help="sensing to evaluate with (default: the run's own, all its policy reads)"
     )
     p.add_argument("--nominal", action="store_true", help="nominal physics instead of domain randomization")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help=(
+            "physics engine to evaluate in (default: the one the run was trained in; in another, the files go to "
+            "RUN_DIR/eval/ENGINE/)"
+        ),
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from spotbench.evaluate.evaluator import evaluate_run, print_evaluation
 
-    print_evaluation(evaluate_run(args.run_dir, args.episodes, args.terrain, args.sensing, randomize=not args.nominal))
+    print_evaluation(
+        evaluate_run(
+            args.run_dir, args.episodes, args.terrain, args.sensing, randomize=not args.nominal, engine=args.engine
+        )
+    )
     return 0

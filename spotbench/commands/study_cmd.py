@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from spotbench.commands.options import positive_int, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS
+from spotbench.sim.config import ENGINES
 from spotbench.study.spec import PRESETS
 from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
@@ -41,6 +42,11 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         help="env steps per run, the same for every algorithm, e.g. 300k or 4M (default: the preset's)",
     )
     p.add_argument("--workers", type=positive_int, help="environment workers per run (default: the preset's)")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="physics engine of every run, recorded in the study's spec (default: the preset's, pybullet)",
+    )
     p.add_argument(
         "--only",
         nargs="+",
@@ -109,6 +115,7 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         steps=args.steps,
         workers=args.workers,
+        engine=args.engine,
     )
     if args.ray_address is not None and args.executor != "ray":
         raise UsageError("--ray-address needs --executor ray")

@@ -11,6 +11,7 @@ from typing import Any
 from spotbench.commands.options import positive_int, seed, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, scenario_name
+from spotbench.sim.config import DEFAULT_ENGINE, ENGINES
 from spotbench.train.device import DEVICES
 from spotbench.train.hyperparams import ALGORITHMS
 
@@ -38,6 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--terrain", choices=TERRAINS, default="flat", help="training terrain")
     p.add_argument("--sensing", choices=SENSING, default="contact", help="with or without the 4 foot-contact readings")
     p.add_argument("--seed", type=seed, default=0, help="training seed")
+    p.add_argument(
+        "--engine", choices=ENGINES, default=DEFAULT_ENGINE, help="physics engine to train in (recorded in config.json)"
+    )
     p.add_argument(
         "--steps",
         type=step_count,
@@ -90,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         horizon=args.horizon,
         hyperparams=parse_overrides(args.overrides),
+        env_overrides={"engine": args.engine},
         resume=args.resume,
         force=args.force,
         tensorboard=args.tensorboard,

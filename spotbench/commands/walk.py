@@ -22,10 +22,12 @@ def walk(
     gif: Path | None = None,
     policy: Path | None = None,
     gui: bool = False,
+    engine: str | None = None,
 ) -> dict:
     """Run the zero-action gait, or the policy at `policy` (a run directory or an export), for
-    `episodes` episodes of `seconds` and return per-episode and mean figures. With `gif`, the
-    first episode is rendered to an animated GIF; with `gui`, every episode plays in PyBullet's
+    `episodes` episodes of `seconds` in `engine` (default: the one the policy was trained in,
+    PyBullet for the open-loop gait) and return per-episode and mean figures. With `gif`, the
+    first episode is rendered to an animated GIF; with `gui`, every episode plays in the engine's
     window in real time."""
     if gif is not None and gif.suffix.lower() != ".gif":
         raise UsageError(f"--gif must name a .gif file, got {gif}")
@@ -33,7 +35,8 @@ def walk(
         raise UsageError("--gif and --gui: choose one (the GIF is rendered off-screen)")
     walker = load_walker(policy)
     frames: list[np.ndarray] | None = [] if gif is not None else None
-    rows = walk_episodes(walker, terrain, seconds, episodes, seed, randomize, frames=frames, gui=gui)
+    engine = engine or walker.engine
+    rows = walk_episodes(walker, terrain, seconds, episodes, seed, randomize, frames=frames, gui=gui, engine=engine)
     if gif is not None and frames:
         write_gif(gif, frames, walker.env_config(terrain, randomize).control_dt)
     per_episode = [
@@ -52,6 +55,7 @@ def walk(
         "policy": walker.label,
         "policy_path": str(policy) if policy is not None else None,
         "terrain": terrain,
+        "engine": engine,
         "randomize": randomize,
         "seconds": seconds,
         "episodes": per_episode,
@@ -67,7 +71,7 @@ def print_walk(result: dict) -> None:
     what = "open-loop trot" if result["policy"] == OPEN_LOOP else f"policy {result['policy']} ({result['policy_path']})"
     print(
         f"{what} on {result['terrain']} terrain, {result['seconds']:g} s episodes, "
-        f"randomization {'on' if result['randomize'] else 'off'}"
+        f"randomization {'on' if result['randomize'] else 'off'}, engine {result['engine']}"
     )
     print(
         f"{'seed':>5} {'distance m':>11} {'speed m/s':>10} {'fell':>5} {'return':>8}  "

@@ -20,7 +20,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.gait.bezier import GaitConfig
 from spotbench.scenarios import parse_scenario
-from spotbench.sim.config import DEFAULT_ENGINE, PhysicsConfig, TerrainConfig, check_engine
+from spotbench.sim.config import DEFAULT_ENGINE, ENGINES, PhysicsConfig, TerrainConfig, check_engine
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
 
@@ -138,3 +138,14 @@ def env_config_for(scenario_id: str, horizon: int | None = None, **overrides: An
         return scenario(terrain, contact_sensing=sensing == "contact", randomize=True, **overrides)
     except (TypeError, ValueError) as exc:
         raise UsageError(f"bad environment override {overrides}: {exc}") from None
+
+
+def run_engine(run_config: Any, source: object = "a run's config.json") -> str:
+    """The physics engine a run's config.json (its parsed record) says the run was trained in:
+    its env.engine, or PyBullet for a run recorded before the env had an engine; a UsageError
+    naming `source` for an engine this code does not know."""
+    env = run_config.get("env") if isinstance(run_config, dict) else None
+    engine = env.get("engine", DEFAULT_ENGINE) if isinstance(env, dict) else DEFAULT_ENGINE
+    if engine not in ENGINES:
+        raise UsageError(f"{source}: unknown engine {engine!r} (choose one of {', '.join(ENGINES)})")
+    return str(engine)

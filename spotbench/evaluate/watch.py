@@ -10,7 +10,8 @@ identically, bit for bit, on the same seed; `spotbench evaluate` runs the SB3 mo
 
 The simulated robot is configured from the export: its sensing (contacts, joint readings, last
 action), gait parameters and control period, on the terrain and randomization asked for, with
-the horizon set by the episode length.
+the horizon set by the episode length, in the physics engine asked for or else the one the policy
+was trained in (the export's source, or the run's config.json; PyBullet where neither says).
 """
 
 from __future__ import annotations
@@ -28,11 +29,12 @@ import numpy as np
 
 from spotbench.deploy.bundle import SPEC_FILE as EXPORT_SPEC_FILE
 from spotbench.deploy.controller import Controller, gait_config
-from spotbench.envs.config import EnvConfig, scenario
+from spotbench.envs.config import EnvConfig, run_engine, scenario
 from spotbench.envs.rollout import EpisodeMetrics, Policy, open_loop_policy, run_episode
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
-from spotbench.fileio import atomic_path
+from spotbench.fileio import atomic_path, read_json
+from spotbench.sim.config import DEFAULT_ENGINE
 
 OPEN_LOOP = "open-loop gait"
 GIF_FRAME_STRIDE = 2
@@ -50,9 +52,14 @@ class Walker:
     joint_observations: bool = False
     last_action_observation: bool = False
     controller: Controller | None = None
+    engine: str = DEFAULT_ENGINE
+    """The physics engine the policy was trained in (spotbench.sim.config.ENGINES)."""
 
-    def env_config(self, terrain: str = "flat", randomize: bool = True, seconds: float | None = None) -> EnvConfig:
-        """The environment this policy walks in, on `terrain`, for episodes of `seconds`."""
+    def env_config(
+        self, terrain: str = "flat", randomize: bool = True, seconds: float | None = None, engine: str | None = None
+    ) -> EnvConfig:
+        """The environment this policy walks in, on `terrain`, for episodes of `seconds`, in
+        `engine` (default: the one it was trained in)."""
         overrides = {}
         if self.controller is not None:
             overrides = {"gait": gait_config(self.controller.spec["gait"]), "control_dt": self.controller.control_dt}
@@ -63,6 +70,7 @@ class Walker:
                 randomize=randomize,
                 joint_observations=self.joint_observations,
                 last_action_observation=self.last_action_observation,
+                engine=engine or self.engine,
                 **overrides,
             )
         except ValueError as exc:  # a control period that is no multiple of the physics step
@@ -77,7 +85,9 @@ def open_loop(contact_sensing: bool = True) -> Walker:
     return Walker(OPEN_LOOP, open_loop_policy(), contact_sensing=contact_sensing)
 
 
-def from_controller(controller: Controller) -> Walker:
+def from_controller(controller: Controller, engine: str | None = None) -> Walker:
+    """The export's policy; `engine`, where known otherwise, is the one it was trained in (default:
+    what the export's source says, else PyBullet)."""
     source = controller.spec.get("source", {})
     label = " ".join(str(source[k]) for k in ("algo", "scenario") if k in source) or "exported policy"
     if "seed" in source:
@@ -90,6 +100,7 @@ def from_controller(controller: Controller) -> Walker:
         joint_observations="joint_angles" in segments,
         last_action_observation="last_action" in segments,
         controller=controller,
+        engine=str(engine or source.get("engine") or DEFAULT_ENGINE),
     )
 
 
@@ -105,7 +116,10 @@ def load_walker(path: Path | str | None) -> Walker:
         )
     for candidate in (path, path / "export"):
         if (candidate / EXPORT_SPEC_FILE).is_file():
-            return from_controller(Controller.load(candidate))
+            engine = None
+            if candidate != path and (path / "config.json").is_file():  # a study run: its config says
+                engine = run_engine(read_json(path / "config.json", what="a run's config.json"), path / "config.json")
+            return from_controller(Controller.load(candidate), engine)
     if not (path / "config.json").is_file():
         raise UsageError(
             f"--policy {path}: neither an export (controller.json) nor a run directory (config.json, model.zip)"
@@ -165,12 +179,14 @@ def walk_episodes(
     randomize: bool = True,
     frames: list[np.ndarray] | None = None,
     gui: bool = False,
+    engine: str | None = None,
 ) -> list[EpisodeMetrics]:
-    """`episodes` episodes of `seconds` on seeds seed, seed+1, ...; with `frames`, the first
-    episode's images (every GIF_FRAME_STRIDE-th step); with `gui`, in PyBullet's window, in real time."""
+    """`episodes` episodes of `seconds` on seeds seed, seed+1, ..., in `engine` (default: the one
+    the policy was trained in); with `frames`, the first episode's images (every
+    GIF_FRAME_STRIDE-th step); with `gui`, in the engine's window, in real time."""
     if gui:
         check_display()
-    config = walker.env_config(terrain, randomize, seconds)
+    config = walker.env_config(terrain, randomize, seconds, engine)
     mode = "human" if gui else ("rgb_array" if frames is not None else None)
     try:
         env = SpotMicroEnv(config=config, render_mode=mode)

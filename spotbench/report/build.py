@@ -30,6 +30,7 @@ from spotbench.report.stats import (
     probability_of_improvement,
     probability_of_improvement_ci,
 )
+from spotbench.sim.config import DEFAULT_ENGINE
 from spotbench.train.hyperparams import PAPER_TOTAL_STEPS
 
 MIN_SEEDS_FOR_VERDICT = 3
@@ -137,6 +138,7 @@ def _provenance(data: StudyData) -> str:
         f"{spec.horizon}-step episodes, evaluation episodes per condition: {_episodes(data)}; hyperparameters of "
         "Table 1 "
         f"(with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
+        + ("" if spec.engine == DEFAULT_ENGINE else f"; physics engine {spec.engine}")
     )
 
 

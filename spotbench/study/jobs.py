@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from spotbench.scenarios import evaluation_conditions
+from spotbench.sim.config import DEFAULT_ENGINE
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ class Job:
     """'cpu', 'cuda' or 'auto', resolved where the job runs (spotbench.train.device)."""
     shareable: bool = False
     """Export the finished run pickle-free and delete its pickles (StudySpec.shareable)."""
+    engine: str = DEFAULT_ENGINE
+    """The physics engine it trains and is evaluated in (StudySpec.engine)."""
 
     @property
     def label(self) -> str:
@@ -132,9 +135,9 @@ def execute_job(job: Job) -> str:
             if eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file():
                 continue
             if job.algo == "open-loop":
-                evaluate_open_loop(job.out_dir, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon)
+                evaluate_open_loop(job.out_dir, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon, job.engine)
             else:
-                evaluate_run(job.out_dir, c.episodes, c.terrain, c.sensing, c.randomize)
+                evaluate_run(job.out_dir, c.episodes, c.terrain, c.sensing, c.randomize, job.engine)
         if job.shareable and job.algo != "open-loop":
             from spotbench.study.share import share_run
 
@@ -162,6 +165,7 @@ def _train(job: Job, device: str) -> list[str]:
         eval_episodes=job.curve_episodes,
         horizon=job.horizon,
         hyperparams=job.hyperparams,
+        env_overrides={"engine": job.engine},
         device=device,
     )
     run = RunDir(job.out_dir)
@@ -210,7 +214,7 @@ def _record_open_loop(job: Job) -> None:
     path = job.out_dir / "config.json"
     if path.is_file():
         return
-    config = env_config_for(job.scenario, job.horizon)
+    config = env_config_for(job.scenario, job.horizon, engine=job.engine)
     write_json(
         path, {"algo": "open-loop", "scenario": job.scenario, "env": asdict(config), **open_loop_provenance(config)}
     )

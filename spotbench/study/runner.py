@@ -36,6 +36,7 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
             curve_episodes=spec.curve_episodes_on(parse_scenario(sc)[0]),
             workers=1,
             conditions=conditions_for(sc, spec.final_episodes_on),
+            engine=spec.engine,
         )
         for sc in spec.scenarios
     ]
@@ -57,6 +58,7 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
                         hyperparams=dict(spec.hyperparams.get(algo, {})),
                         device=device,
                         shareable=spec.shareable,
+                        engine=spec.engine,
                     )
                 )
     return jobs
@@ -99,7 +101,7 @@ def fingerprint_warning(jobs: Sequence[Job]) -> str | None:
     from spotbench.envs.config import env_config_for
     from spotbench.train.fingerprint import env_fingerprint
 
-    here = env_fingerprint(env_config_for(jobs[0].scenario, jobs[0].horizon))
+    here = env_fingerprint(env_config_for(jobs[0].scenario, jobs[0].horizon, engine=jobs[0].engine))
     others = {value: n for value, n in recorded.items() if value != here}
     if not others:
         return None
@@ -128,7 +130,7 @@ def check_spec(spec: StudySpec, study_dir: Path) -> bool:
         return False
     record, previous = json.loads(json.dumps(spec.as_dict())), json.loads(json.dumps(load_spec(study_dir).as_dict()))
     if record != previous:
-        changed = sorted(k for k in record if record[k] != previous.get(k))
+        changed = sorted(k for k in record.keys() | previous.keys() if record.get(k) != previous.get(k))
         raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
     return True
 

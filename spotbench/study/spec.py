@@ -42,6 +42,11 @@ scenarios), each run's budget, and how it is evaluated. Three presets:
   (falls end episodes early), under a tenth of the study's core-hours: SAC's training is most of
   the rest.
 
+Every preset trains in PyBullet; `engine` ("mujoco", `spotbench study --engine mujoco`) trains and
+evaluates every run of a study, and its open-loop references, in that engine instead. A spec in
+PyBullet is recorded without the key, as it was before the env had an engine, so that a study.json
+without one (docs/quick-study, docs/verdict-study) means PyBullet and plans the same jobs.
+
 Evaluation episodes of the paper and quick presets: the open-loop gait's 10 s return varies by
 about 45 between flat-ground seeds (more on rough ground), so a learning-curve point of 10
 episodes has a standard error near 14 and the paper preset's final evaluations (20 episodes, the
@@ -57,6 +62,7 @@ from typing import Any
 
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, parse_scenario, scenario_name
+from spotbench.sim.config import DEFAULT_ENGINE, ENGINES
 from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
 
 VERDICT_SAC_PRECISION = "bfloat16"
@@ -93,8 +99,12 @@ class StudySpec:
     shareable: bool = False
     """Finished runs are exported pickle-free into RUN/export/ and their pickles and checkpoints
     deleted, and the study directory gets a .gitignore that keeps anything else out of git."""
+    engine: str = DEFAULT_ENGINE
+    """The physics engine of every run and reference of the study (spotbench.sim.config.ENGINES)."""
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise UsageError(f"unknown engine {self.engine!r}: choose one of {', '.join(ENGINES)}")
         for name, values, allowed in (
             ("algos", self.algos, ALGORITHMS),
             ("terrains", self.terrains, TERRAINS),
@@ -150,7 +160,11 @@ class StudySpec:
         return self.final_episodes_by_terrain.get(terrain, self.final_episodes)
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The spec as study.json records it: without `engine` for PyBullet, as before the env had one."""
+        record = asdict(self)
+        if record["engine"] == DEFAULT_ENGINE:
+            del record["engine"]
+        return record
 
     @classmethod
     def from_dict(cls, record: Any, source: str = "study spec") -> StudySpec:

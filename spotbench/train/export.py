@@ -27,7 +27,7 @@ from spotbench.deploy.bundle import sha256, write_export
 from spotbench.deploy.calibration import Calibration
 from spotbench.deploy.controller import robot_parameters
 from spotbench.deploy.policy import MlpPolicy
-from spotbench.envs.config import EnvConfig
+from spotbench.envs.config import EnvConfig, run_engine
 from spotbench.envs.spot_env import observation_bounds, observation_dim
 from spotbench.errors import UsageError
 from spotbench.gait.bezier import ACTION_DIM
@@ -53,6 +53,7 @@ def export_run(run_dir: Path, out: Path, force: bool = False, run_name: str | No
         "scenario": config["scenario"],
         "seed": config["seed"],
         "env_steps": status.get("env_steps"),
+        "engine": run_engine(config, run_dir / "config.json"),
         "model_sha256": sha256(run_dir / MODEL_FILE),
         "versions": config["versions"],
         **{key: config[key] for key in ("commit", "fingerprint") if key in config},

@@ -23,13 +23,15 @@ from spotbench.train.hyperparams import ALGORITHMS, ARSParams, PPOParams, SACPar
 DEFAULT_EVAL_POINTS = 20
 
 
-def versions() -> dict[str, str]:
+def versions(engine: str = "pybullet") -> dict[str, str]:
+    """The versions of what computes a run; MuJoCo's too for a run in MuJoCo."""
     from importlib.metadata import version
 
     import gymnasium
     import sb3_contrib
     import stable_baselines3
 
+    engines = {"mujoco": version("mujoco")} if engine == "mujoco" else {}
     return {
         "python": platform.python_version(),
         "spotbench": spotbench.__version__,
@@ -39,6 +41,7 @@ def versions() -> dict[str, str]:
         "stable_baselines3": stable_baselines3.__version__,
         "sb3_contrib": sb3_contrib.__version__,
         "pybullet": version("pybullet"),
+        **engines,
     }
 
 
@@ -123,7 +126,7 @@ class TrainSpec:
             "eval_seeds": self.eval_seeds,
             "hyperparams": asdict(self.params),
             "env": asdict(self.config),
-            "versions": versions(),
+            "versions": versions(self.config.engine),
             **provenance(self.algo, self.params, self.config),  # commit and fingerprint (train/fingerprint.py)
         }
 
