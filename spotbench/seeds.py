@@ -8,7 +8,9 @@ measurement share episodes by accident and none shares them with training:
   open-loop baseline each curve row carries;
 - HELD_OUT: final paired comparisons against the open-loop gait (scripts/learning_check.py,
   scripts/ablation.py), never seen during training or by its curves;
-- STUDY: the study's post-training evaluation across scenarios (`spotbench evaluate`).
+- STUDY: the study's post-training evaluation across scenarios (`spotbench evaluate`);
+- SIM2SIM: a policy and the open-loop gait in both physics engines (`spotbench sim2sim`), the same
+  seeds in each (one seed draws the same ground, physics and noise in PyBullet and in MuJoCo).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 LEARNING_CURVE = 1_000_000
 HELD_OUT = 2_000_000
 STUDY = 3_000_000
+SIM2SIM = 4_000_000
 
 
 def block(base: int, episodes: int) -> list[int]:

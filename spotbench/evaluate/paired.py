@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy
 from spotbench.envs.spot_env import SpotMicroEnv
@@ -43,6 +44,14 @@ def open_loop_returns(env: SpotMicroEnv, seeds: list[int]) -> np.ndarray:
     return np.array([m.episode_return for m in evaluate_policy(env, open_loop_policy(), seeds)])
 
 
+def paired_difference(values: ArrayLike, reference: ArrayLike) -> tuple[float, float]:
+    """Mean over seeds of values minus reference, paired seed by seed, and its standard error
+    (sample std / sqrt(n); infinite for one seed, so that nothing is called learned on one)."""
+    diff = np.asarray(values, dtype=float) - np.asarray(reference, dtype=float)
+    se = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("inf")
+    return float(diff.mean()), se
+
+
 def paired_comparison(
     env: SpotMicroEnv, policy: Policy, seeds: list[int], baseline: np.ndarray | None = None
 ) -> PairedResult:
@@ -57,15 +66,15 @@ def paired_comparison(
 
     episodes = evaluate_policy(env, recorded, seeds)
     returns = np.array([m.episode_return for m in episodes])
-    diff = returns - base
+    gain, gain_se = paired_difference(returns, base)
     a = np.array(actions)
     change = float(np.abs(np.diff(a, axis=0)).mean()) if len(a) > 1 else 0.0
     return PairedResult(
         episodes=len(seeds),
         open_loop_return=float(base.mean()),
         policy_return=float(returns.mean()),
-        gain=float(diff.mean()),
-        gain_se=float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("inf"),
+        gain=gain,
+        gain_se=gain_se,
         policy_falls=int(sum(m.fall for m in episodes)),
         mean_abs_action=float(np.abs(a).mean()),
         action_at_bounds=float((np.abs(a) > 0.99).mean()),
