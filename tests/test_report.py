@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from spotbench.cli import main
+from spotbench.errors import UsageError
 from spotbench.report.build import CLAIMS, claim_row, fmt, verdict, write_report
 from spotbench.report.data import load_study
 
@@ -460,3 +461,57 @@ def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
     assert "| ARS | flat-contact | 35.0 | 36.0 | 37.0 | 38.0 | 39.0 |" in text  # the per-seed table
     assert "| open-loop gait | flat-contact | 30.0 | 30.0 | 30.0 | 30.0 | 30.0 |" in text
     assert (tmp_path / "study" / "report" / "fig_seeds.png").stat().st_size > 10_000
+
+
+def _sim2sim(returns: tuple[float, float], learned: tuple[bool, bool], gait: tuple[float, float] = (30.0, 20.0)):
+    """A RUN/eval/sim2sim.json as `spotbench sim2sim` writes it (the keys the report reads)."""
+
+    def entry(own: float, other: float) -> dict:
+        return {"own": own, "other": other, "gap": other - own, "relative": (other - own) / abs(own), "gap_se": 1.0}
+
+    def gaps(ret: tuple[float, float]) -> dict:
+        return {
+            "return_mean": entry(*ret),
+            "mean_forward_velocity": entry(0.3, 0.2),
+            "fall_rate": {**entry(0.1, 0.2), "relative": None},
+        }
+
+    beats = {e: {"gain": 1.0, "gain_se": 0.1, "learned": k} for e, k in zip(("pybullet", "mujoco"), learned)}
+    return {
+        "trained_in": "pybullet",
+        "transferred_to": "mujoco",
+        "seeds": [4_000_000 + i for i in range(5)],
+        "gap": {"policy": gaps(returns), "open_loop": gaps(gait)},
+        "beats_open_loop": beats,
+        "survives": learned[1] if learned[0] else None,
+    }
+
+
+def test_the_transfer_gap_is_shown_only_for_a_study_with_sim2sim_results(tmp_path):
+    study = make_study(tmp_path / "study", seeds=3)
+    without = _report(study)
+    assert "sim-to-sim" not in without and "mujoco" not in without.lower()
+    learned = {"ars": [(True, True)] * 3, "sac": [(True, False), (True, True), (False, False)], "ppo": [(False, False)]}
+    for algo, runs in learned.items():
+        for seed, pair in enumerate(runs):
+            path = study / "runs" / algo / "flat-contact" / f"seed{seed}" / "eval" / "sim2sim.json"
+            path.write_text(json.dumps(_sim2sim((40.0 + seed, 20.0 + seed), pair)))
+    text = _report(study)
+    heading = "## Transfer to another engine (sim-to-sim)\n"
+    section = text.split(heading, 1)[1].split("\n## ", 1)[0] + "\n"
+    assert text.replace(heading + section, "") == without  # the rest of the report as it was
+    assert "in pybullet, the engine it trained in, and in mujoco, on the same 5 seeds" in section
+    assert "| policy | scenario | runs | return in pybullet | return in mujoco | return gap (%) |" in section
+    assert "| ARS | flat-contact | 3 | 41.0 [40.0, 42.0] | 21.0 [20.0, 22.0] |" in section
+    assert "| -48.8 [-50.0, -47.6] | -33.3 [-33.3, -33.3] | 0.100 → 0.200 | 3 of 3 | 3 of 3 |" in section
+    assert "| SAC | flat-contact | 3 |" in section and "| 2 of 3 | 1 of 2 |" in section
+    assert "| PPO | flat-contact | 1 |" in section and "| 0 of 1 | none to carry |" in section
+    assert "| open-loop gait | flat-contact | — | 30.0 | 20.0 | -33.3 | -33.3 | 0.100 → 0.200 | — | — |" in section
+    assert (
+        "- SAC in flat-contact: 2 of 3 runs beat the open-loop gait in pybullet; 1 of those 2 still do in mujoco."
+        in section
+    )
+
+    (study / SEED0 / "eval" / "sim2sim.json").write_text('{"trained_in": "pybullet"}')
+    with pytest.raises(UsageError, match="sim2sim.json has no"):
+        write_report(study)

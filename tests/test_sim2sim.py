@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import pytest
@@ -89,3 +90,46 @@ def test_bad_sim2sim_input_is_a_one_line_error(tmp_path, capsys):
         assert main(args) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("spotbench: error:") and "\n" not in err, args
+
+
+def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_transfer_gap(tiny_runs, tmp_path, capsys):
+    """A shareable study's run as it keeps it (config, status, curve, export; no pickle), and a run
+    not finished: `sim2sim STUDY_DIR` writes RUN/eval/sim2sim.json for the first only, and a second
+    call computes nothing."""
+    from spotbench.report.build import write_report
+    from spotbench.study.layout import run_dir
+    from spotbench.study.spec import make_spec
+
+    run, export = tiny_runs["ars"]
+    study = tmp_path / "study"
+    spec = make_spec("verdict", algos=("ars",), seeds=1, horizon=50)
+    study.mkdir()
+    (study / "study.json").write_text(json.dumps(spec.as_dict()))
+    kept = run_dir(study, "ars", "flat-contact", 0)
+    kept.mkdir(parents=True)
+    for name in ("config.json", "status.json", "learning_curve.csv"):
+        shutil.copy(run / name, kept / name)
+    shutil.copytree(export, kept / "export")
+    run_dir(study, "ars", "rough-no-contact", 0).mkdir(parents=True)
+
+    assert main(["sim2sim", str(study), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "ars rough-no-contact seed 0: not finished, skipped" in out
+    assert "ars flat-contact seed 0: return pybullet" in out and "1 sim2sim results written" in out
+    path = kept / "eval" / "sim2sim.json"
+    result = json.loads(path.read_text())
+    assert result["path"] == "runs/ars/flat-contact/seed0" and result["seeds"] == block(SIM2SIM, 2)
+    assert (result["terrain"], result["horizon"]) == ("flat", 50)
+    # the same numbers as for the run on its own
+    alone = sim2sim_path(run, episodes=2)
+    assert result["summary"] == alone["summary"] and result["gap"] == alone["gap"]
+
+    before = path.read_bytes()
+    assert main(["sim2sim", str(study), "--episodes", "3"]) == 0
+    assert "already has runs/ars/flat-contact/seed0/eval/sim2sim.json" in capsys.readouterr().out
+    assert path.read_bytes() == before
+    text = write_report(study).read_text()
+    assert "## Transfer to another engine (sim-to-sim)" in text and "| ARS | flat-contact | 1 |" in text
+
+    assert main(["sim2sim", str(study), "--json", str(tmp_path / "x.json")]) == 2
+    assert "give one run's directory instead" in capsys.readouterr().err

@@ -1,5 +1,6 @@
 """`spotbench sim2sim PATH`: a policy in both physics engines on the same seeds, with the gap
-(spotbench/evaluate/sim2sim.py)."""
+(spotbench/evaluate/sim2sim.py); given a study directory, every finished run of it that has no
+RUN/eval/sim2sim.json yet (spotbench/study/sim2sim.py), for the report's transfer section."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import sys
 from pathlib import Path
 
 from spotbench.commands.options import positive_float, positive_int
+from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
 
 
@@ -23,9 +25,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "path",
         type=Path,
         metavar="PATH",
-        help="a finished run directory, a study run keeping its export, or an export (as walk --policy takes)",
+        help=(
+            "a finished run directory, a study run keeping its export, or an export (as walk --policy takes); or a "
+            "study directory: each finished run of it, written to RUN/eval/sim2sim.json unless there already"
+        ),
     )
-    p.add_argument("--episodes", type=positive_int, default=10, help="episodes per engine, on the sim2sim seeds")
+    p.add_argument(
+        "--episodes",
+        type=positive_int,
+        help="episodes per engine, on the sim2sim seeds (default: 10; for a study, its evaluation episodes)",
+    )
     p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the one the policy trained on)")
     p.add_argument(
         "--seconds", type=positive_float, help="episode length (default: the run's own; 10 s for an export alone)"
@@ -41,7 +50,21 @@ def run(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(f"  {line}", file=sys.stderr, flush=True)
 
-    result = sim2sim_path(args.path, args.episodes, args.terrain, args.seconds, progress=progress)
+    from spotbench.study.layout import SPEC_FILE
+
+    if (args.path / SPEC_FILE).is_file():
+        from spotbench.study.sim2sim import sim2sim_study
+
+        given = [f"--{name}" for name in ("terrain", "seconds", "json") if getattr(args, name) is not None]
+        if given:
+            raise UsageError(
+                f"{' '.join(given)}: a study ({args.path / SPEC_FILE}) is evaluated on each run's own terrain and "
+                "episode length, into RUN/eval/sim2sim.json; give one run's directory instead"
+            )
+        written = sim2sim_study(args.path, args.episodes, log=lambda line: print(line, flush=True), progress=progress)
+        print(f"{len(written)} sim2sim results written; `spotbench report {args.path}` shows the transfer gap")
+        return 0
+    result = sim2sim_path(args.path, args.episodes or 10, args.terrain, args.seconds, progress=progress)
     if args.json is not None:
         write_json(args.json, result)
     print(format_sim2sim(result))

@@ -75,7 +75,7 @@ def other_engine(engine: str) -> str:
     return next(e for e in ENGINES if e != engine)
 
 
-def _seconds(path: Path, walker: Walker) -> float:
+def episode_seconds(path: Path, walker: Walker) -> float:
     """The episode length of the run at `path` (or the run holding the export at `path`): its
     horizon; 10 s, the environment's default, for an export without a run."""
     for folder in (path, path.parent):
@@ -90,7 +90,7 @@ def _seconds(path: Path, walker: Walker) -> float:
     return EnvConfig().horizon * walker.env_config().control_dt
 
 
-def _terrain(walker: Walker) -> str:
+def training_terrain(walker: Walker) -> str:
     """The terrain the policy trained on (its export's source scenario), flat where unknown."""
     source = walker.controller.spec.get("source", {}) if walker.controller is not None else {}
     try:
@@ -188,8 +188,8 @@ def sim2sim_path(
     walker = load_walker(path)
     result = sim2sim(
         walker,
-        terrain or _terrain(walker),
-        seconds if seconds is not None else _seconds(path, walker),
+        terrain or training_terrain(walker),
+        seconds if seconds is not None else episode_seconds(path, walker),
         episodes,
         progress=progress,
     )

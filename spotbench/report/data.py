@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
@@ -45,6 +46,8 @@ class RunData:
     evals: dict[str, Summary]
     """Evaluation summaries by condition name."""
     provenance: Provenance = field(default_factory=Provenance)
+    sim2sim: dict[str, Any] | None = None
+    """The run's sim-to-sim result (RUN/eval/sim2sim.json, `spotbench sim2sim STUDY_DIR`), if made."""
 
 
 @dataclass
@@ -121,6 +124,33 @@ def _evals(folder: Path, scenario: str) -> dict[str, Summary]:
     return {c: _summary(p) for c, p in paths.items() if p.exists()}
 
 
+SIM2SIM_FILE = "sim2sim.json"
+"""spotbench.evaluate.sim2sim.RESULT_FILE (not imported: it loads the simulator)."""
+SIM2SIM_KEYS = ("trained_in", "transferred_to", "seeds", "gap", "beats_open_loop", "survives")
+
+
+def _sim2sim(folder: Path) -> dict[str, Any] | None:
+    """The run's sim-to-sim result, None when it has none; a one-line error when it is malformed."""
+    path = folder / "eval" / SIM2SIM_FILE
+    if not path.is_file():
+        return None
+    result = read_json(path, keys=SIM2SIM_KEYS, what="a run's sim-to-sim result")
+    own, other = result["trained_in"], result["transferred_to"]
+    try:
+        for who in ("policy", "open_loop"):
+            for metric in ("return_mean", "mean_forward_velocity", "fall_rate"):
+                entry = result["gap"][who][metric]
+                for key in ("own", "other", "relative"):
+                    value = entry[key]
+                    if value is not None and not isinstance(value, (int, float)):
+                        raise TypeError(key)
+        if not all(isinstance(result["beats_open_loop"][e]["learned"], bool) for e in (own, other)):
+            raise TypeError("learned")
+    except (KeyError, TypeError):
+        raise UsageError(f"corrupt file {path}: not a sim-to-sim result of `spotbench sim2sim`") from None
+    return result
+
+
 def _provenance(folder: Path) -> Provenance:
     """The commit and fingerprint in folder/config.json; an empty Provenance without the file or
     without those keys; a one-line error when they are there but malformed."""
@@ -155,7 +185,9 @@ def load_study(study_dir: Path) -> StudyData:
                 curve = run.curve_rows()
                 if not curve:  # the trainer evaluates once more before it marks a run finished
                     raise UsageError(f"{run.curve} has no learning-curve point, yet its run is marked finished")
-                data.runs[(algo, scenario, seed)] = RunData(curve, _evals(run.path, scenario), _provenance(run.path))
+                data.runs[(algo, scenario, seed)] = RunData(
+                    curve, _evals(run.path, scenario), _provenance(run.path), _sim2sim(run.path)
+                )
     sessions = wall_times(study_dir)
     data.wall_s = sum(sessions) if sessions else None
     if not data.runs:
