@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from spotbench import __version__
+from spotbench import __version__, interrupt
 from spotbench.commands.options import HelpFormatter, positive_float, positive_int, seed, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
@@ -187,22 +187,26 @@ def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = None
-    try:
-        args = build_parser().parse_args(argv)
-        return int(args.func(args) or 0)
-    except ModuleNotFoundError as exc:
-        message = missing_extra(exc, getattr(args, "command", None))
-        if message is None:
-            raise
-        print(f"spotbench: error: {message}", file=sys.stderr)
-        return 2
-    except UsageError as exc:
-        print(f"spotbench: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("spotbench: interrupted", file=sys.stderr)
-        return 130
+    """Run one command. Ctrl-C (SIGINT) stops it and every process it started (spotbench/interrupt.py):
+    one line, "interrupted", and exit status 130, whatever its clean-up then met."""
+    with interrupt.handling():
+        args = None
+        try:
+            args = build_parser().parse_args(argv)
+            return int(args.func(args) or 0)
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt) or interrupt.requested():
+                print("spotbench: interrupted", file=sys.stderr)
+                return 130
+            message = None
+            if isinstance(exc, UsageError):
+                message = str(exc)
+            elif isinstance(exc, ModuleNotFoundError):
+                message = missing_extra(exc, getattr(args, "command", None))
+            if message is None:
+                raise
+            print(f"spotbench: error: {message}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":

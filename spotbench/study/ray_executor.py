@@ -7,6 +7,11 @@ idempotent and locked per output folder. Without an address, Ray starts a local 
 machine (its dashboard and logs as usual); with `auto` or HOST:PORT it joins a running cluster
 (`ray start --head` on one node, `ray start --address=HOST:PORT` on the others). Every node needs
 spotbench installed and the study directory on a filesystem that all nodes see at the same path.
+
+What Ray cannot retry stops the study with one line (StudyStopped) naming what died and saying
+that rerunning the same command resumes it: the head of the cluster (its GCS silent for
+HEAD_GRACE_S; Ray's driver would otherwise end the process after a minute with a C++ log line),
+this machine's raylet (LocalRayletDiedError), or a job whose worker or node died on every retry.
 """
 
 from __future__ import annotations
@@ -20,6 +25,11 @@ from spotbench.errors import UsageError
 from spotbench.study.jobs import Job, execute_job
 
 CONNECT_TIMEOUT_S = 5.0
+PROBE_S = 2.0
+"""How often the driver, while it waits for jobs, checks that the cluster's head still answers."""
+HEAD_GRACE_S = 10.0
+"""How long the head (its GCS) may not answer before the study stops: Ray's own driver would
+otherwise end the process after 60 s with a C++ log line ("Failed to connect to GCS")."""
 
 
 def check_reachable(address: str, source: str = "--ray-address") -> None:
@@ -77,6 +87,7 @@ class RayExecutor:
         if started:
             ray.init(address=self.address)
         pending: dict[Any, Job] = {}
+        lost = False
         try:
             _check_resources([n["Resources"] for n in ray.nodes() if n["Alive"]], jobs)
             task = ray.remote(execute_job)
@@ -88,26 +99,88 @@ class RayExecutor:
                     "name": f"spotbench {job.label}",
                 }
                 pending[task.options(**options).remote(job)] = job
+            head = _Head(ray.get_runtime_context().gcs_address)
             while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
+                done, _ = ray.wait(list(pending), num_returns=1, timeout=PROBE_S)
+                if not done:
+                    head.check()
                 for ref in done:
                     job = pending.pop(ref)
-                    on_done(job, _result(ray, ref))
+                    on_done(job, _result(ray, ref, job, self.max_retries))
+        except StudyStopped as exc:
+            lost = exc.cluster_gone
+            raise
+        except (ray.exceptions.RaySystemError, ray.exceptions.RpcError, ConnectionError) as exc:
+            lost = True
+            raise StudyStopped(f"the study lost its Ray cluster ({_reason(exc)})") from None
         finally:
-            for ref in pending:
-                ray.cancel(ref)
+            if not lost:  # with the cluster gone, cancelling would wait for it
+                for ref in pending:
+                    ray.cancel(ref)
             if started:
                 ray.shutdown()
 
 
-def _result(ray: Any, ref: Any) -> str:
-    """The task's return value; a user's mistake found on a worker stays a one-line error."""
+class StudyStopped(UsageError):
+    """What the study needs of Ray is gone (`cluster_gone`: the head or this machine's raylet), or
+    Ray gave up on a job: the study stops with one line; every job is idempotent, so rerunning the
+    same command resumes it."""
+
+    def __init__(self, what: str, cluster_gone: bool = True) -> None:
+        super().__init__(f"{what}; the study stopped: rerun the same command to resume it (finished runs are kept)")
+        self.cluster_gone = cluster_gone
+
+
+class _Head:
+    """The cluster's head, as this driver sees it: its GCS answers a TCP connection, or, for
+    HEAD_GRACE_S in a row, it does not (then the study stops with one line)."""
+
+    def __init__(self, gcs_address: str) -> None:
+        self.address = gcs_address
+        self.silent_since: float | None = None
+
+    def check(self) -> None:
+        import time
+
+        host, _, port = self.address.rpartition(":")
+        try:
+            socket.create_connection((host.strip("[]"), int(port)), timeout=PROBE_S).close()
+            self.silent_since = None
+        except OSError as exc:
+            now = time.monotonic()
+            self.silent_since = self.silent_since or now
+            if now - self.silent_since >= HEAD_GRACE_S:
+                raise StudyStopped(
+                    f"the head of the Ray cluster is gone (its GCS at {self.address} has not answered for "
+                    f"{HEAD_GRACE_S:g} s: {exc.strerror or exc})"
+                ) from None
+
+
+def _reason(exc: BaseException) -> str:
+    """An exception as a few words on one line: its type and the first line of its message."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return type(exc).__name__ + (f": {first[:160]}" if first else "")
+
+
+def _result(ray: Any, ref: Any, job: Job, retries: int) -> str:
+    """The task's return value; a user's mistake found on a worker stays a one-line error, and so
+    does a lost raylet, node or worker (Ray retried the job `retries` times before giving up on a
+    lost worker or node)."""
+    e = ray.exceptions
     try:
         return ray.get(ref)
-    except ray.exceptions.RayTaskError as exc:
+    except e.RayTaskError as exc:
         if isinstance(exc.cause, UsageError):
             raise exc.cause from None
         raise
+    except e.LocalRayletDiedError as exc:
+        raise StudyStopped(f"the Ray raylet of this machine died ({_reason(exc)})") from None
+    except (e.NodeDiedError, e.WorkerCrashedError, e.OutOfMemoryError, e.ObjectLostError) as exc:
+        raise StudyStopped(
+            f"Ray gave up on {job.label} after {retries + 1} attempts: {_reason(exc)} "
+            "(a node or worker process died, or was killed for memory)",
+            cluster_gone=False,
+        ) from None
 
 
 def _check_resources(nodes: list[dict[str, float]], jobs: Sequence[Job]) -> None:

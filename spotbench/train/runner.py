@@ -177,6 +177,13 @@ def _learn(
                 worker_env = partial(training_env, spec.params, spec.config, 1)
                 async_eval = AsyncEval([worker_env] * spec.workers, model.policy, start_method="fork")
                 async_eval.seed(spec.seed)
+                normalizer = model.get_vec_normalize_env()
+                if normalizer is not None and model.num_timesteps > 0:
+                    # Resumed: the new workers' observation filters start from the checkpoint's, as
+                    # sb3-contrib leaves them after every update (its count bookkeeping, old_count,
+                    # assumes so); fresh ones made the combined variance negative (NaN actions).
+                    async_eval.sync_obs_rms(normalizer.obs_rms.copy())
+                    model.old_count = normalizer.obs_rms.count
                 learn_kwargs["async_eval"] = async_eval
             try:
                 model.learn(**learn_kwargs)

@@ -1,0 +1,101 @@
+"""Ctrl-C stops what it interrupts: the command, and every process it started, at once.
+
+A terminal sends SIGINT to its whole foreground process group: the command and every worker it
+forked (a study's pool workers, SB3's SubprocVecEnv and sb3-contrib's AsyncEval environment
+processes). Left to themselves, those workers each take the KeyboardInterrupt their own way: a
+pool worker as its job's result (and goes on to the next job), an environment worker by exiting,
+which its parent then reads as an EOFError or a BrokenPipeError instead of the interrupt.
+
+While `handling()` is in force (the CLI runs every command under it), SIGINT is the business of
+the process that installed it alone: a forked worker inherits the handler and ignores the signal,
+and the command kills every process below it (SIGKILL; spotbench writes every file atomically and
+checkpoints by renames, so a kill loses at most the work since the last checkpoint) and raises
+KeyboardInterrupt. Whatever exception its clean-up then meets (a pipe to a killed worker), the
+command is `requested()` to stop, and the CLI says "interrupted" and exits 130. A local Ray
+instance is among those processes; Ray's driver then finds its cluster gone and shuts down.
+
+/proc lists the processes (Linux); elsewhere nothing is killed here and the workers' own
+handling of SIGINT applies.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+
+_owner: int | None = None
+_requested = False
+
+
+def requested() -> bool:
+    """Whether SIGINT reached the command since `handling()` began."""
+    return _requested
+
+
+def children_of() -> dict[int, list[int]]:
+    """Parent pid -> child pids, from /proc (empty where there is no /proc)."""
+    tree: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:  # the process ended while we looked
+            continue
+        fields = text[text.rindex(")") + 2 :].split()  # after "pid (comm) ": state, ppid, pgrp, ...
+        tree.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    return tree
+
+
+def descendants(roots: Iterable[int]) -> list[int]:
+    """Every process below `roots` (not the roots themselves), parents before children."""
+    tree, found = children_of(), []
+    todo = list(roots)
+    while todo:
+        for child in tree.get(todo.pop(), []):
+            if child not in found:
+                found.append(child)
+                todo.append(child)
+    return found
+
+
+def kill_tree(roots: Iterable[int], include_roots: bool = True) -> list[int]:
+    """SIGKILL the processes `roots` (unless include_roots is False) and everything below them;
+    returns the pids signalled."""
+    roots = list(roots)
+    victims = (roots if include_roots else []) + descendants(roots)
+    for pid in victims:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+    return victims
+
+
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    global _requested
+    if os.getpid() != _owner:
+        return  # a forked worker: the command stops it, with everything else it started
+    _requested = True
+    kill_tree([os.getpid()], include_roots=False)
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def handling() -> Iterator[None]:
+    """Run a command under the handler (from the main thread; elsewhere, as it is)."""
+    global _owner, _requested
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, _on_sigint)
+    saved = _owner, _requested
+    _owner, _requested = os.getpid(), False
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _owner, _requested = saved

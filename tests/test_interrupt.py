@@ -1,0 +1,95 @@
+"""Ctrl-C stops what it interrupts: SIGINT to the process group, as a terminal sends it, stops
+`spotbench train` (with subprocess workers) and a local `spotbench study` with the one line
+"interrupted" and exit status 130, leaves no process of it running, loses nothing finished, and a
+rerun (or --resume) continues. Real commands in their own process groups; nothing is mocked."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from procs import cli, interrupt, lock_holders, start, wait_for
+
+TRAIN = {
+    # algo: (workers, steps, overrides): PPO's SubprocVecEnv, ARS's AsyncEval, SAC in one process
+    "ppo": (2, 2000, ["rollout_length=256", "batch_size=64"]),
+    "ars": (2, 2000, ["n_delta=4", "n_top=2"]),
+    "sac": (1, 800, ["learning_starts=100", "buffer_size=5000"]),
+}
+
+
+def _train(algo: str, out: Path, *extra: str) -> list[str]:
+    workers, steps, overrides = TRAIN[algo]
+    argv = ["train", "--algo", algo, "--workers", str(workers), "--steps", str(steps), "--horizon", "50"]
+    argv += ["--eval-every", "400", "--eval-episodes", "1", "--out", str(out), "--no-progress", *extra]
+    for item in overrides:
+        argv += ["--set", item]
+    return [sys.executable, "-m", "spotbench.cli", *argv]
+
+
+def _curve_steps(run: Path) -> list[int]:
+    return [int(line.split(",")[0]) for line in (run / "learning_curve.csv").read_text().splitlines()[1:]]
+
+
+@pytest.mark.parametrize("algo", TRAIN)
+def test_ctrl_c_stops_train_with_its_workers_and_resume_continues(algo, tmp_path):
+    run = tmp_path / "run"
+    proc = start(_train(algo, run), tmp_path)
+    # training: past the first checkpoint (written at the first evaluation), workers started
+    wait_for(lambda: (run / "checkpoint" / "state.json").is_file(), proc, timeout=120)
+    took, out, err, left = interrupt(proc, timeout=10)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "spotbench: interrupted" and "Traceback" not in err, err
+    assert took < 10 and not left, f"{left} still running after {took:.1f} s"
+    state = json.loads((run / "checkpoint" / "state.json").read_text())
+    assert json.loads((run / "status.json").read_text())["state"] == "running"
+
+    done = start(_train(algo, run, "--resume"), tmp_path)
+    out, err = done.communicate(timeout=300)
+    assert done.returncode == 0, err
+    assert json.loads((run / "status.json").read_text())["state"] == "finished"
+    steps = _curve_steps(run)
+    assert steps == sorted(set(steps)) and steps[-1] >= TRAIN[algo][1], steps
+    assert [s for s in steps if s <= state["env_steps"]], "the curve up to the checkpoint was lost"
+
+
+def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
+    return {
+        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_local_study_and_a_rerun_continues_it(tmp_path):
+    study = tmp_path / "study"
+    command = cli("study", "--preset", "tiny", "--steps", "4k", "--out", str(study), "--no-report")
+
+    def busy() -> bool:  # the open-loop reference done, two runs training in the two pool workers
+        reference = list(study.glob("open-loop/*/eval/*.json"))
+        training = [r for r in study.glob("runs/*/*/*") if (r / "checkpoint" / "state.json").is_file()]
+        return len(reference) == 3 and len(training) == 2 and len(lock_holders(study)) == 2
+
+    proc = start(command, tmp_path)
+    wait_for(busy, proc, timeout=180)
+    finished = _files(study / "open-loop")
+    took, out, err, left = interrupt(proc, timeout=30)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "spotbench: interrupted" and "Traceback" not in err, err
+    assert took < 30 and not left, f"{left} still running after {took:.1f} s"
+    assert not lock_holders(study), "a job still runs"
+    assert out.count(": done ->") == 1, f"a job went on after Ctrl-C: {out}"  # the open-loop reference
+
+    rerun = start(command, tmp_path)
+    out, err = rerun.communicate(timeout=600)
+    assert rerun.returncode == 0, err
+    assert out.count(": done ->") == 4 and out.count("already done") == 1, out  # the reference is kept
+    assert _files(study / "open-loop") == finished
+    for run in sorted(study.glob("runs/*/*/*")):
+        assert json.loads((run / "status.json").read_text())["state"] == "finished"
+        steps = _curve_steps(run)
+        assert steps == sorted(set(steps)), f"{run}: a learning-curve row was written twice"
+    assert len(list(study.glob("runs/*/*/*"))) == 4
