@@ -7,6 +7,7 @@ with export directories it times those. The robot's budget is the 20 ms control 
 Raspberry Pi, which is several times slower than a workstation core.
 
     python benchmarks/deploy_step.py [EXPORT_DIR ...] [--steps N]
+    python benchmarks/deploy_step.py --smoke     # a hundred steps: that it runs, not how fast
 """
 
 from __future__ import annotations
@@ -79,7 +80,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("exports", nargs="*", type=Path)
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--smoke", action="store_true", help="a hundred steps: check that it runs")
     args = parser.parse_args()
+    if args.smoke:
+        args.steps = 100
     from spotbench.deploy import Controller
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,6 +1,7 @@
 """PyBullet and MuJoCo side by side on what the environment's users see (issue 18):
 
     python benchmarks/engines_agree.py [--episodes 10] [--seconds 10] [--json out.json]
+    python benchmarks/engines_agree.py --smoke     # 2 episodes of 0.5 s: that it runs
 
 1. The servo's step response (FL abduction, hip and knee, the base held in the air): rise time
    (10 to 90 %) and overshoot in PyBullet, in MuJoCo with its exact joint armature (the default),
@@ -110,7 +111,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--smoke", action="store_true", help="2 episodes of 0.5 s: check that it runs")
     args = parser.parse_args()
+    if args.smoke:
+        args.episodes, args.seconds = 2, 0.5
     out: dict = {"step_response": {}, "gait": {}}
     print(f"{'servo step':16} " + " ".join(f"{v:>30}" for v in VARIANTS))
     for name, joint, step in STEPS:

@@ -8,6 +8,7 @@ With --record, the rates (and `spotbench bench`'s evaluation rates) go into
 spotbench/study/rates.json, from which `spotbench study --dry-run` estimates a study's cost.
 
     python benchmarks/training_speed.py [--workers K] [--record]
+    python benchmarks/training_speed.py --smoke     # a few hundred steps each: that it runs, not how fast
 """
 
 from __future__ import annotations
@@ -29,8 +30,18 @@ from spotbench.study.estimate import RATES_FILE
 from spotbench.train.rundir import write_json
 from spotbench.train.runner import train
 
+RUNS = {"ars": (128_000, {}), "ppo": (16_384, {}), "sac": (3_000, {"learning_starts": 100})}
+"""Per algorithm: the env steps timed and the hyperparameter overrides."""
+SMOKE = {
+    "ars": (400, {"n_delta": 2, "n_top": 1}),
+    "ppo": (512, {"rollout_length": 256, "batch_size": 64}),
+    "sac": (200, {"learning_starts": 100, "buffer_size": 1000}),
+}
+SMOKE_HORIZON = 50
+"""--smoke: 50-step episodes, so that an ARS update takes 2 x 2 x 50 steps."""
 
-def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path) -> float:
+
+def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path, horizon: int | None = None) -> float:
     start = time.perf_counter()
     train(
         algo,
@@ -42,6 +53,7 @@ def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path) ->
         eval_every=10**9,
         eval_episodes=1,
         hyperparams=overrides,
+        horizon=horizon,
         progress=False,
     )
     status = json.loads((folder / algo / "status.json").read_text())
@@ -73,16 +85,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--record", action="store_true", help="write the rates into spotbench/study/rates.json")
+    parser.add_argument("--smoke", action="store_true", help="a few hundred steps each: check that it runs")
     args = parser.parse_args()
+    if args.smoke and args.record:
+        parser.error("--smoke rates are not rates: they cannot be recorded")
     torch.set_num_threads(1)
+    runs = SMOKE if args.smoke else RUNS
     folder = Path(tempfile.mkdtemp(prefix="spotbench-speed-"))
     try:
-        rows = {
-            "ars": (_rate("ars", 128_000, args.workers, {}, folder), args.workers),
-            "ppo": (_rate("ppo", 16_384, args.workers, {}, folder), args.workers),
-            "sac": (_rate("sac", 3_000, 1, {"learning_starts": 100}, folder), 1),
-        }
-        bound = updates_per_s()
+        rows: dict[str, tuple[float, int]] = {}
+        for algo, (steps, overrides) in runs.items():
+            workers = 1 if algo == "sac" else args.workers
+            horizon = SMOKE_HORIZON if args.smoke else None
+            rows[algo] = (_rate(algo, steps, workers, overrides, folder, horizon), workers)
+        bound = updates_per_s(updates=20) if args.smoke else updates_per_s()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")

@@ -3,6 +3,7 @@ held-out evaluation seeds, each paired with the open-loop gait:
 
     python scripts/ablation.py --algo ppo --steps 100000 --out runs/ablation
     python scripts/ablation.py --algo ppo --steps 100000 --only table1 low-std
+    python scripts/ablation.py --algo sac --smoke     # one candidate, a few hundred steps: that it runs
 
 Writes <out>/<algo>-ablation.md (the table, with the command that produced it) and .json; a
 later call adds its candidates to the results already there.
@@ -94,6 +95,13 @@ CANDIDATES: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {
 }
 """name -> (hyperparameter overrides, environment overrides) per algorithm; environment
 overrides apply to every algorithm of a comparison alike."""
+SMOKE = {
+    "ppo": ({"rollout_length": 256, "batch_size": 64}, 300),
+    "sac": ({"learning_starts": 100, "buffer_size": 1000}, 150),
+}
+"""--smoke: overrides added to the first candidate's and a budget of a few hundred steps, trained
+in 50-step episodes into a temporary folder, 2 held-out episodes: that it runs, not what it finds."""
+SMOKE_HORIZON = 50
 
 
 def main() -> None:
@@ -106,7 +114,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: 2 for SAC, else 1)")
     parser.add_argument("--out", type=Path, default=Path("runs/ablation"))
     parser.add_argument("--table-only", action="store_true", help="rewrite the table from the results on disk")
+    parser.add_argument("--smoke", action="store_true", help="one candidate, a few hundred steps: check that it runs")
     args = parser.parse_args()
+    horizon = None
+    if args.smoke:
+        import atexit
+        import shutil
+        import tempfile
+
+        args.steps, args.episodes, horizon = SMOKE[args.algo][1], 2, SMOKE_HORIZON
+        args.out = Path(tempfile.mkdtemp(prefix="spotbench-ablation-"))
+        atexit.register(shutil.rmtree, args.out, ignore_errors=True)
+        args.only = args.only or list(CANDIDATES[args.algo])[:1]
     names = args.only or list(CANDIDATES[args.algo])
     unknown = set(names) - set(CANDIDATES[args.algo])
     if unknown:
@@ -116,6 +135,8 @@ def main() -> None:
     results: dict[str, dict] = json.loads(results_path.read_text()) if results_path.is_file() else {}
     for name in [] if args.table_only else names:
         hyper, env_over = CANDIDATES[args.algo][name]
+        if args.smoke:
+            hyper = {**hyper, **SMOKE[args.algo][0]}
         run_dir = args.out / f"{args.algo}-{name}"
         started = time.time()
         train(
@@ -127,12 +148,13 @@ def main() -> None:
             workers=args.workers,
             hyperparams=hyper,
             env_overrides=env_over,
+            horizon=horizon,
             eval_every=args.steps // 5,
             resume=True,
             progress=False,
-            threads=args.threads or (2 if args.algo == "sac" else 1),
+            threads=args.threads or (2 if args.algo == "sac" and not args.smoke else 1),
         )
-        env = SpotMicroEnv(config=env_config_for(SCENARIO, **env_over))
+        env = SpotMicroEnv(config=env_config_for(SCENARIO, horizon, **env_over))
         try:
             result = paired_comparison(env, load_policy(run_dir), seeds, open_loop_returns(env, seeds))
         finally:

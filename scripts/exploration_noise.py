@@ -7,6 +7,7 @@ seeds, in the paper's environment (actions unfiltered) and in spotbench's (a 4 H
 between policy and gait, spotbench.gait.action_filter):
 
     python scripts/exploration_noise.py [--seeds 4]
+    python scripts/exploration_noise.py --smoke     # one seed, 0.5 s episodes: that it runs
 """
 
 from __future__ import annotations
@@ -37,11 +38,16 @@ def episode(env: SpotMicroEnv, seed: int, std: float) -> tuple[float, float, flo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--smoke", action="store_true", help="one seed, 0.5 s episodes: check that it runs")
     args = parser.parse_args()
-    print(f"mean over seeds 0..{args.seeds - 1}, 10 s flat episodes, randomization on")
+    horizon = {"horizon": 25} if args.smoke else {}  # control steps of 20 ms
+    if args.smoke:
+        args.seeds = 1
+    seconds = 0.5 if args.smoke else 10
+    print(f"mean over seeds 0..{args.seeds - 1}, {seconds:g} s flat episodes, randomization on")
     print(f"{'actions':14} {'noise std':>9} {'return':>8} {'forward':>8} {'smoothness':>11}")
     for label, cutoff in (("unfiltered", 0.0), ("filtered 4 Hz", GaitConfig().action_filter_hz)):
-        env = SpotMicroEnv(gait=GaitConfig(action_filter_hz=cutoff))
+        env = SpotMicroEnv(gait=GaitConfig(action_filter_hz=cutoff), **horizon)
         try:
             for std in (0.0, 0.02, 0.05, 0.1, 0.2):
                 rows = np.array([episode(env, seed, std) for seed in range(args.seeds)]).mean(axis=0)

@@ -4,6 +4,7 @@ training (same terrain, physics draw and sensor noise per seed), by more than tw
 error of the paired difference.
 
     python scripts/learning_check.py --out runs/learning_check [--only ppo-flat ...]
+    python scripts/learning_check.py --smoke     # every check for a few hundred steps, into a temporary folder
 
 Checks (issue 9): ARS within 300 k steps on flat terrain with contact sensing and within 600 k on
 rough terrain without it; PPO within 500 k and SAC within 200 k on flat terrain with contact
@@ -35,6 +36,14 @@ CHECKS = {
     "sac-flat": ("sac", "flat-contact", 200_000, 16),
 }
 """name -> (algorithm, scenario, env-step budget, held-out evaluation episodes)."""
+SMOKE = {
+    "ars": ({"n_delta": 2, "n_top": 1}, 400),
+    "ppo": ({"rollout_length": 256, "batch_size": 64}, 256),
+    "sac": ({"learning_starts": 100, "buffer_size": 1000}, 150),
+}
+"""--smoke: per algorithm, overrides and a budget that run in seconds (50-step episodes, 2 held-out
+episodes): that the script runs, not whether anything learns."""
+SMOKE_HORIZON = 50
 
 
 def main() -> None:
@@ -46,8 +55,16 @@ def main() -> None:
     parser.add_argument(
         "--budget", action="append", default=[], metavar="CHECK=STEPS", help="a smaller budget for a check"
     )
+    parser.add_argument("--smoke", action="store_true", help="a few hundred steps per check: check that it runs")
     args = parser.parse_args()
-    budgets = {name: check[2] for name, check in CHECKS.items()}
+    if args.smoke:
+        import atexit
+        import shutil
+        import tempfile
+
+        args.out = Path(tempfile.mkdtemp(prefix="spotbench-learning-check-"))
+        atexit.register(shutil.rmtree, args.out, ignore_errors=True)
+    budgets = {name: SMOKE[check[0]][1] if args.smoke else check[2] for name, check in CHECKS.items()}
     for item in args.budget:
         name, _, steps = item.partition("=")
         if name not in CHECKS or not steps.isdigit():
@@ -58,6 +75,8 @@ def main() -> None:
     for name in args.only:
         algo, scenario_id, _, episodes = CHECKS[name]
         budget = budgets[name]
+        horizon = SMOKE_HORIZON if args.smoke else None
+        episodes = 2 if args.smoke else episodes
         run_dir = args.out / name
         started = time.time()
         train(
@@ -68,12 +87,14 @@ def main() -> None:
             run_dir,
             workers=args.workers,
             eval_every=budget // 10,
-            eval_episodes=10,
-            threads=args.threads or (2 if algo == "sac" else 1),
+            eval_episodes=1 if args.smoke else 10,
+            threads=args.threads or (2 if algo == "sac" and not args.smoke else 1),
             resume=True,
             progress=False,
+            horizon=horizon,
+            hyperparams=SMOKE[algo][0] if args.smoke else None,
         )
-        env = SpotMicroEnv(config=env_config_for(scenario_id))
+        env = SpotMicroEnv(config=env_config_for(scenario_id, horizon))
         try:
             paired = paired_comparison(env, load_policy(run_dir), block(HELD_OUT, episodes))
         finally:

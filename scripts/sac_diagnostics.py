@@ -1,6 +1,7 @@
 """What a trained SAC run's policy and critic do, the measurements behind spotbench/train/sac.py:
 
     python scripts/sac_diagnostics.py RUN_DIR [--snapshot sac_8192_steps.zip] [--episodes 6]
+    python scripts/sac_diagnostics.py --smoke     # a tiny SAC run of its own, 50-step episodes: that it runs
 
 1. Jitter, and where it comes from: the final deterministic policy paired with the open-loop gait
    as it is, with ideal sensors (if it still jitters, the jitter is a closed-loop oscillation,
@@ -31,6 +32,10 @@ from spotbench.train.policies import NORMALIZER_FILE, load_normalizer, load_poli
 from spotbench.train.sac import SmoothSAC
 
 SCENARIO = "flat-contact"
+HORIZON: int | None = None
+"""Episode length of every evaluation (None: the scenario's); --smoke sets 50."""
+SMOKE = {"learning_starts": 100, "buffer_size": 1000, "checkpoint_every": 100}
+"""--smoke: a SAC run of 150 steps with a snapshot, trained into a temporary folder."""
 
 
 def low_passed(policy: Policy, alpha: float) -> Policy:
@@ -49,7 +54,7 @@ def low_passed(policy: Policy, alpha: float) -> Policy:
 
 def jitter(run: Path, seeds: list[int]) -> None:
     policy = load_policy(run)
-    config = env_config_for(SCENARIO)
+    config = env_config_for(SCENARIO, HORIZON)
     rows = [
         ("as trained", config, policy),
         ("ideal sensors", dataclasses.replace(config, noise=NoiseConfig.ideal()), policy),
@@ -71,7 +76,7 @@ def jitter(run: Path, seeds: list[int]) -> None:
 def critic_direction(run: Path, snapshot: str, seeds: list[int]) -> None:
     normalizer = load_normalizer(run / NORMALIZER_FILE)
     model = SmoothSAC.load(run / "snapshots" / snapshot, device="cpu")
-    env = SpotMicroEnv(config=env_config_for(SCENARIO))
+    env = SpotMicroEnv(config=env_config_for(SCENARIO, HORIZON))
     try:
         states: list[np.ndarray] = []
         gait = open_loop_policy()
@@ -104,11 +109,39 @@ def critic_direction(run: Path, snapshot: str, seeds: list[int]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path, help="a SAC run directory (training finished)")
+    parser.add_argument("run", type=Path, nargs="?", help="a SAC run directory (training finished)")
     parser.add_argument("--snapshot", default=None, help="a file in RUN/snapshots for the critic check")
     parser.add_argument("--episodes", type=int, default=6, help="held-out paired evaluation episodes")
+    parser.add_argument("--smoke", action="store_true", help="a tiny SAC run of its own: check that it runs")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.smoke:
+        global HORIZON
+        import atexit
+        import shutil
+        import tempfile
+
+        from spotbench.train.runner import train
+
+        HORIZON, args.episodes = 50, 2
+        folder = Path(tempfile.mkdtemp(prefix="spotbench-sac-diagnostics-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        args.run = train(
+            "sac",
+            SCENARIO,
+            0,
+            150,
+            folder / "sac",
+            workers=1,
+            eval_every=150,
+            eval_episodes=1,
+            horizon=HORIZON,
+            hyperparams=SMOKE,
+            progress=False,
+        )
+        args.snapshot = args.snapshot or sorted(p.name for p in (args.run / "snapshots").iterdir())[0]
+    if args.run is None:
+        parser.error("a SAC run directory is required")
     seeds = block(HELD_OUT, args.episodes)
     jitter(args.run, seeds)
     if args.snapshot:
