@@ -80,9 +80,9 @@ class Walker:
         return config
 
 
-def open_loop(contact_sensing: bool = True) -> Walker:
+def open_loop(contact_sensing: bool = True, engine: str = DEFAULT_ENGINE) -> Walker:
     """The zero action: the nominal Bezier trot (the sensing changes only what noise is drawn)."""
-    return Walker(OPEN_LOOP, open_loop_policy(), contact_sensing=contact_sensing)
+    return Walker(OPEN_LOOP, open_loop_policy(), contact_sensing=contact_sensing, engine=engine)
 
 
 def from_controller(controller: Controller, engine: str | None = None) -> Walker:

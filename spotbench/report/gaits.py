@@ -18,6 +18,7 @@ from spotbench.report.data import StudyData, own_condition
 from spotbench.report.markdown import table
 from spotbench.scenarios import parse_scenario
 from spotbench.seeds import STUDY, block
+from spotbench.sim.config import DEFAULT_ENGINE
 from spotbench.study.layout import run_dir
 
 GAITS_DIR = "gaits"
@@ -44,17 +45,21 @@ def _best_exports(data: StudyData, scenario: str) -> dict[str, tuple[int, float,
     return best
 
 
-def _render(out: Path, name: str, export: Path | None, terrain: str, sensing: str, seconds: float, index: dict) -> str:
+def _render(
+    out: Path, name: str, export: Path | None, terrain: str, sensing: str, seconds: float, engine: str, index: dict
+) -> str:
     """gaits/NAME.gif, rendered unless index says it already shows this policy; its relative path."""
     from spotbench.deploy.bundle import SPEC_FILE
 
     path = out / GAITS_DIR / f"{name}.gif"
     policy = None if export is None else json.loads((export / SPEC_FILE).read_text())["arrays"]["sha256"]
     key = {"policy": policy, "terrain": terrain, "sensing": sensing, "seed": SEED, "seconds": seconds}
+    if engine != DEFAULT_ENGINE:  # as before engines: the keys of a PyBullet study's GIFs stay the same
+        key["engine"] = engine
     if index.get(name) != key or not path.is_file():
         from spotbench.evaluate.watch import open_loop, policy_gif
 
-        walker = open_loop(sensing == "contact") if export is None else export
+        walker = open_loop(sensing == "contact", engine) if export is None else export
         policy_gif(path, walker, seed=SEED, terrain=terrain, seconds=seconds)
         index[name] = key
     return f"{GAITS_DIR}/{path.name}"
@@ -86,9 +91,10 @@ def gait_strip(data: StudyData, out: Path) -> list[str]:
         header = ["open-loop gait"] + [
             f"{algo.upper()} seed {seed} (return {value:.1f})" for algo, (seed, value, _) in best.items()
         ]
-        cells = [_render(out, f"{scenario}-open-loop", None, terrain, sensing, seconds, index)]
+        engine = data.spec.engine  # the study's: its runs trained there, the gait is shown there
+        cells = [_render(out, f"{scenario}-open-loop", None, terrain, sensing, seconds, engine, index)]
         cells += [
-            _render(out, f"{scenario}-{algo}", export, terrain, sensing, seconds, index)
+            _render(out, f"{scenario}-{algo}", export, terrain, sensing, seconds, engine, index)
             for algo, (_, _, export) in best.items()
         ]
         lines += [f"**{scenario}**", ""]
