@@ -260,7 +260,9 @@ def test_table1_arrives_in_the_objects_that_train():
             elif algo == "sac":
                 assert float(torch.exp(model.log_ent_coef.detach())) == pytest.approx(0.1)
                 assert (model.tau, model.batch_size, model.buffer_size, model.gamma) == (0.01, 256, 1_000_000, 0.99)
-                assert float(model.actor.log_std.bias.detach().exp().mean()) == pytest.approx(spec.params.initial_action_std)
+                assert float(model.actor.log_std.bias.detach().exp().mean()) == pytest.approx(
+                    spec.params.initial_action_std
+                )
                 assert model.target_entropy == pytest.approx(spec.params.target_entropy_per_action * 14)
                 assert type(model.replay_buffer).__name__ == "NStepReplayBuffer" and model.n_steps == 5
             else:
