@@ -25,52 +25,19 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from spotbench.envs.spot_env import SpotMicroEnv  # noqa: E402
-from spotbench.robot import kinematics  # noqa: E402
-from spotbench.sim.config import PhysicsConfig, TerrainConfig  # noqa: E402
+from spotbench.sim.step_response import held_world, step_response  # noqa: E402
 
 VARIANTS = ("pybullet", "mujoco", "mujoco, armature on links")
 STEPS = [("abduction", 0, 0.2), ("hip", 1, 0.5), ("knee", 2, -0.8)]
 
 
-def _world(variant: str):
-    if variant == "pybullet":
-        import pybullet as pb
-
-        from spotbench.sim.world import World
-
-        world = World(TerrainConfig(), PhysicsConfig())
-        world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), kinematics.stand_angles())
-        pb.createConstraint(
-            world.robot, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0.6], physicsClientId=world.client
-        )
-        return world
-    from spotbench.sim.mujoco_world import MujocoWorld
-
-    world = MujocoWorld(TerrainConfig(), PhysicsConfig(), fixed_base=0.6)
-    if variant != "mujoco":
-        world.armature_on_links()
-    return world
-
-
-def step_response(variant: str, joint: int, step: float) -> dict[str, float]:
-    world = _world(variant)
+def measured_step(variant: str, joint: int, step: float) -> dict[str, float]:
+    world = held_world("pybullet" if variant == "pybullet" else "mujoco", armature_on_links=variant == VARIANTS[2])
     try:
-        stand = kinematics.stand_angles()
-        world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), stand)
-        world.step(300)
-        target = stand.copy()
-        target[joint] += step
-        world.command(target)
-        start = world.state().joint_angles[joint]
-        angles = []
-        for _ in range(250):
-            world.step(1)
-            angles.append(world.state().joint_angles[joint])
-        r = (np.array(angles) - start) / step
-        rise = (int(np.argmax(r >= 0.9)) - int(np.argmax(r >= 0.1))) * world.physics.dt
-        return {"rise_s": rise, "overshoot": float(r.max() - 1.0)}
+        response = step_response(world, joint, step)
     finally:
         world.close()
+    return {"rise_s": response.rise_s, "overshoot": response.overshoot}
 
 
 def gait(variant: str, terrain: str, episodes: int, seconds: float) -> dict[str, float]:
@@ -118,7 +85,7 @@ def main() -> None:
     out: dict = {"step_response": {}, "gait": {}}
     print(f"{'servo step':16} " + " ".join(f"{v:>30}" for v in VARIANTS))
     for name, joint, step in STEPS:
-        rows = {v: step_response(v, joint, step) for v in VARIANTS}
+        rows = {v: measured_step(v, joint, step) for v in VARIANTS}
         out["step_response"][name] = rows
         cells = " ".join(f"{r['rise_s'] * 1e3:14.0f} ms {r['overshoot'] * 100:9.1f} %  " for r in rows.values())
         print(f"{name + f' {step:+.1f} rad':16} {cells}")

@@ -13,6 +13,9 @@ checkpoints by renames, so a kill loses at most the work since the last checkpoi
 KeyboardInterrupt. Whatever exception its clean-up then meets (a pipe to a killed worker), the
 command is `requested()` to stop, and the CLI says "interrupted" and exits 130. A local Ray
 instance is among those processes; Ray's driver then finds its cluster gone and shuts down.
+Background threads that meet the killed workers (multiprocessing's resource sharer, serving
+AsyncEval's pipes, reports a reset connection through sys.excepthook) stay silent once the
+interrupt is requested, so that the one line is all a user sees.
 
 /proc lists the processes (Linux); elsewhere nothing is killed here and the workers' own
 handling of SIGINT applies.
@@ -22,14 +25,18 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 _owner: int | None = None
 _requested = False
+_silenced = False
+"""Set by the interrupt and never reset: the threads' reports stay silent until the process ends."""
 
 
 def requested() -> bool:
@@ -76,12 +83,24 @@ def kill_tree(roots: Iterable[int], include_roots: bool = True) -> list[int]:
 
 
 def _on_sigint(signum: int, frame: FrameType | None) -> None:
-    global _requested
+    global _requested, _silenced
     if os.getpid() != _owner:
         return  # a forked worker: the command stops it, with everything else it started
-    _requested = True
+    _requested = _silenced = True
     kill_tree([os.getpid()], include_roots=False)
     raise KeyboardInterrupt
+
+
+def _quiet_after_interrupt(hook: Callable[..., Any]) -> Callable[..., Any]:
+    """`hook` (an excepthook) until the interrupt is requested; then nothing: what a thread meets
+    after the kill (a pipe to a killed worker) is the interrupt's doing, not a second error."""
+
+    def quiet(*args: Any) -> Any:
+        if not _silenced:
+            return hook(*args)
+        return None
+
+    return quiet
 
 
 @contextmanager
@@ -93,9 +112,14 @@ def handling() -> Iterator[None]:
         return
     previous = signal.signal(signal.SIGINT, _on_sigint)
     saved = _owner, _requested
+    hooks = sys.excepthook, threading.excepthook
     _owner, _requested = os.getpid(), False
+    sys.excepthook = _quiet_after_interrupt(hooks[0])
+    threading.excepthook = _quiet_after_interrupt(hooks[1])
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        if not _requested:  # interrupted, the process is ending: its threads may still report
+            sys.excepthook, threading.excepthook = hooks
         _owner, _requested = saved

@@ -1,9 +1,11 @@
-"""Processes as the interrupt and cluster tests see them: start a command as a terminal would (its
-own session and process group), wait until it is busy, send SIGINT to its group, and list what
-of it is left (from /proc; zombies, which have ended, do not count)."""
+"""Processes and studies as the interrupt, scaling and cluster tests see them: start a command as a
+terminal would (its own session and process group), wait until it is busy, send SIGINT to its
+group, and list what of it is left (from /proc; zombies, which have ended, do not count); the tiny
+study those tests run, and what its folders hold."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -114,3 +116,28 @@ def lock_holders(folder: Path) -> list[int]:
         except OSError:
             continue
     return holders
+
+
+def files(folder: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file under `folder` with its bytes and mtime (what "nothing was rewritten" compares),
+    but the locks and the study's timing.json, which a rerun updates by design."""
+    return {
+        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name not in (".lock", "timing.json")
+    }
+
+
+def check_finished(study: Path) -> None:
+    """Every run of the tiny study finished and evaluated, its curve written once per point, and no
+    partial write left by a killed attempt."""
+    runs = sorted(study.glob("runs/*/*/*"))
+    assert [str(r.relative_to(study)) for r in runs] == [
+        f"runs/{a}/flat-contact/seed{s}" for a in TINY_STUDY["algos"] for s in range(TINY_STUDY["seeds"])
+    ]
+    for r in runs:
+        assert json.loads((r / "status.json").read_text())["state"] == "finished"
+        assert len(list((r / "eval").iterdir())) == 3
+        steps = [int(line.split(",")[0]) for line in (r / "learning_curve.csv").read_text().splitlines()[1:]]
+        assert steps == sorted(set(steps)), f"{r}: a learning-curve row was written twice"
+    assert not list(study.rglob("*.tmp")), "a killed attempt left a partial write"

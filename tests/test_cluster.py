@@ -8,14 +8,13 @@ Slow: each Ray start takes seconds, and each study about half a minute on 2 core
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import time
 from pathlib import Path
 
 import pytest
-from procs import alive, cli, interrupt, lock_holders, of_session, start, wait_for
+from procs import alive, check_finished, cli, files, interrupt, lock_holders, of_session, start, wait_for
 
 from spotbench.interrupt import descendants
 
@@ -26,28 +25,6 @@ RERUN_MESSAGE = "the study stopped: rerun the same command to resume it (finishe
 
 def _study(study: Path, *extra: str) -> list[str]:
     return cli("study", "--preset", "tiny", "--out", str(study), "--no-report", "--executor", "ray", *extra)
-
-
-def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
-    return {
-        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name not in (".lock", "timing.json")
-    }
-
-
-def _check_finished(study: Path) -> None:
-    """Every run of the tiny study finished and evaluated, its curve written once per point."""
-    runs = sorted(study.glob("runs/*/*/*"))
-    assert [str(r.relative_to(study)) for r in runs] == [
-        f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)
-    ]
-    for r in runs:
-        assert json.loads((r / "status.json").read_text())["state"] == "finished"
-        assert len(list((r / "eval").iterdir())) == 3
-        steps = [int(line.split(",")[0]) for line in (r / "learning_curve.csv").read_text().splitlines()[1:]]
-        assert steps == sorted(set(steps)), f"{r}: a learning-curve row was written twice"
-    assert not list(study.rglob("*.tmp")), "a killed attempt left a partial write"
 
 
 def _training(study: Path, count: int = 1) -> bool:
@@ -144,14 +121,14 @@ def test_ctrl_c_stops_a_ray_study_a_rerun_survives_a_lost_node_and_a_third_run_d
         done_before = f"{job}: done ->" in reported
         assert (reported + out).count(f"{job}: done ->") == 1, reported + out
         assert (f"{job}: already done" in out) == done_before, out
-    _check_finished(study)
-    before = _files(study)
+    check_finished(study)
+    before = files(study)
 
     third = start(command, tmp_path)
     out, err = third.communicate(timeout=300)
     assert third.returncode == 0, err
     assert out.count("already done") == 5 and ": done ->" not in out, out
-    assert _files(study) == before, "the third run rewrote something"
+    assert files(study) == before, "the third run rewrote something"
 
 
 def test_a_lost_head_ends_the_study_in_one_line(cluster, tmp_path):

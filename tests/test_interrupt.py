@@ -10,7 +10,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from procs import cli, interrupt, lock_holders, start, wait_for
+from procs import cli, files, interrupt, lock_holders, start, wait_for
+
+from spotbench.envs.config import EnvConfig
+from spotbench.train.hyperparams import ARSParams
+from spotbench.train.spec import ars_update_cost
 
 TRAIN = {
     # algo: (workers, steps, overrides): PPO's SubprocVecEnv, ARS's AsyncEval, SAC in one process
@@ -20,13 +24,26 @@ TRAIN = {
 }
 
 
+HORIZON = 50
+
+
 def _train(algo: str, out: Path, *extra: str) -> list[str]:
     workers, steps, overrides = TRAIN[algo]
-    argv = ["train", "--algo", algo, "--workers", str(workers), "--steps", str(steps), "--horizon", "50"]
+    argv = ["train", "--algo", algo, "--workers", str(workers), "--steps", str(steps), "--horizon", str(HORIZON)]
     argv += ["--eval-every", "400", "--eval-episodes", "1", "--out", str(out), "--no-progress", *extra]
     for item in overrides:
         argv += ["--set", item]
     return [sys.executable, "-m", "spotbench.cli", *argv]
+
+
+def _least_final_steps(algo: str) -> int:
+    """Where a finished run's step count ends at the least: its budget; ARS stops short of the
+    budget by less than one worst-case update (spotbench.train.runner never lets it overshoot)."""
+    _, budget, overrides = TRAIN[algo]
+    if algo != "ars":
+        return budget
+    params = ARSParams(**{k: int(v) for k, v in (item.split("=") for item in overrides)})
+    return budget - ars_update_cost(params, EnvConfig(horizon=HORIZON)) + 1
 
 
 def _curve_steps(run: Path) -> list[int]:
@@ -51,16 +68,8 @@ def test_ctrl_c_stops_train_with_its_workers_and_resume_continues(algo, tmp_path
     assert done.returncode == 0, err
     assert json.loads((run / "status.json").read_text())["state"] == "finished"
     steps = _curve_steps(run)
-    assert steps == sorted(set(steps)) and steps[-1] >= TRAIN[algo][1], steps
+    assert steps == sorted(set(steps)) and steps[-1] >= _least_final_steps(algo), steps
     assert [s for s in steps if s <= state["env_steps"]], "the curve up to the checkpoint was lost"
-
-
-def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
-    return {
-        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != ".lock"
-    }
 
 
 @pytest.mark.slow
@@ -75,7 +84,7 @@ def test_ctrl_c_stops_a_local_study_and_a_rerun_continues_it(tmp_path):
 
     proc = start(command, tmp_path)
     wait_for(busy, proc, timeout=180)
-    finished = _files(study / "open-loop")
+    finished = files(study / "open-loop")
     took, out, err, left = interrupt(proc, timeout=30)
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "spotbench: interrupted" and "Traceback" not in err, err
@@ -87,7 +96,7 @@ def test_ctrl_c_stops_a_local_study_and_a_rerun_continues_it(tmp_path):
     out, err = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, err
     assert out.count(": done ->") == 4 and out.count("already done") == 1, out  # the reference is kept
-    assert _files(study / "open-loop") == finished
+    assert files(study / "open-loop") == finished
     for run in sorted(study.glob("runs/*/*/*")):
         assert json.loads((run / "status.json").read_text())["state"] == "finished"
         steps = _curve_steps(run)

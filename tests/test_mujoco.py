@@ -18,6 +18,7 @@ from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.robot import kinematics, spec
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.engine import make_world
+from spotbench.sim.step_response import StepResponse, held_world, step_response
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -198,61 +199,33 @@ def test_standing_robot_presses_all_four_feet_and_does_not_slip():
         env.close()
 
 
-def _step_metrics(world, joint: int, step: float) -> tuple[float, float]:
-    """Rise time (10 to 90 %, s) and overshoot (fraction of the step) of one joint's step response,
-    the base held in the air at the stand pose."""
-    stand = kinematics.stand_angles()
-    world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), stand)
-    world.step(300)
-    target = stand.copy()
-    target[joint] += step
-    world.command(target)
-    start = world.state().joint_angles[joint]
-    angles = []
-    for _ in range(250):
-        world.step(1)
-        angles.append(world.state().joint_angles[joint])
-    response = (np.array(angles) - start) / step
-    rise = (int(np.argmax(response >= 0.9)) - int(np.argmax(response >= 0.1))) * world.physics.dt
-    return rise, float(response.max() - 1.0)
-
-
-def _pybullet_step_metrics(world_factory, joint: int, step: float) -> tuple[float, float]:
-    import pybullet as pb
-
-    world = world_factory()
-    world.reset_robot(np.array([0, 0, 0.6]), np.array([0, 0, 0, 1.0]), kinematics.stand_angles())
-    pb.createConstraint(
-        world.robot, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0.6], physicsClientId=world.client
-    )
-    return _step_metrics(world, joint, step)
-
-
 STEPS = [(0, 0.2), (1, 0.5), (2, -0.8)]
 """(joint, step in rad): the FL abduction, hip and knee, each saturating the servo."""
 
 
 @pytest.mark.parametrize(("joint", "step"), STEPS)
-def test_the_same_servo_gives_pybullets_step_response_where_the_armature_sits_alike(
-    mj_world, world_factory, joint, step
-):
+def test_the_same_servo_gives_pybullets_step_response_where_the_armature_sits_alike(joint, step):
     """The servo chip and the motor line are the same: with the armature placed as PyBullet must
     place it (on the child links), MuJoCo's rise time and overshoot are within 10 % of PyBullet's.
     With the exact joint armature (MuJoCo's default), the knee, whose child carries no other
     servo's rotor, stays within 10 %; the hip and abduction rise up to 15 % faster, since PyBullet's
     emulation makes them also swing the knee's rotor inertia (docs/simulator.md)."""
-    rise_pb, over_pb = _pybullet_step_metrics(world_factory, joint, step)
-    emulated = mj_world(fixed_base=0.6)
-    emulated.armature_on_links()
-    rise_mj, over_mj = _step_metrics(emulated, joint, step)
-    assert rise_mj == pytest.approx(rise_pb, rel=0.1)
-    assert over_mj == pytest.approx(over_pb, rel=0.1, abs=0.01)
-    exact_rise, exact_over = _step_metrics(mj_world(fixed_base=0.6), joint, step)
+
+    def measured(engine: str, armature_on_links: bool = False) -> StepResponse:
+        world = held_world(engine, armature_on_links)
+        try:
+            return step_response(world, joint, step)
+        finally:
+            world.close()
+
+    bullet, emulated, exact = measured("pybullet"), measured("mujoco", True), measured("mujoco")
+    assert emulated.rise_s == pytest.approx(bullet.rise_s, rel=0.1)
+    assert emulated.overshoot == pytest.approx(bullet.overshoot, rel=0.1, abs=0.01)
     if joint == 2:
-        assert exact_rise == pytest.approx(rise_pb, rel=0.1)
-        assert exact_over == pytest.approx(over_pb, abs=0.02)
+        assert exact.rise_s == pytest.approx(bullet.rise_s, rel=0.1)
+        assert exact.overshoot == pytest.approx(bullet.overshoot, abs=0.02)
     else:
-        assert 0.8 * rise_pb < exact_rise < rise_pb
+        assert 0.8 * bullet.rise_s < exact.rise_s < bullet.rise_s
 
 
 SMOKE = {

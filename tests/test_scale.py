@@ -14,23 +14,10 @@ from pathlib import Path
 
 import pytest
 import torch
+from procs import TINY_STUDY, check_finished, files, lock_holders
 
 from spotbench.cli import main
 from spotbench.errors import UsageError
-
-TINY = {
-    "algos": ("ars", "ppo"),
-    "terrains": ("flat",),
-    "sensing": ("contact",),
-    "seeds": 2,
-    "steps": 1200,
-    "horizon": 40,
-    "eval_points": 3,
-    "curve_episodes": 1,
-    "final_episodes": 2,
-    "hyperparams": {"ars": {"n_delta": 2, "n_top": 1}, "ppo": {"rollout_length": 256, "batch_size": 64}},
-}
-"""5 jobs (an open-loop reference, ARS and PPO x 2 seeds) of seconds each."""
 
 
 def _study(study: Path, address: str | None = None) -> list[str]:
@@ -39,28 +26,9 @@ def _study(study: Path, address: str | None = None) -> list[str]:
     code = (
         "from spotbench.study.ray_executor import RayExecutor; from spotbench.study.runner import run_study; "
         "from spotbench.study.spec import make_spec; "
-        f"run_study(make_spec('quick', **{TINY!r}), {str(study)!r}, executor=RayExecutor({address!r}))"
+        f"run_study(make_spec('quick', **{TINY_STUDY!r}), {str(study)!r}, executor=RayExecutor({address!r}))"
     )
     return [sys.executable, "-c", code]
-
-
-def _files(folder: Path) -> dict[str, tuple[bytes, int]]:
-    return {
-        str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != ".lock"
-    }
-
-
-def _holder_of(lock: Path) -> int | None:
-    """The process that has `lock` open: the Ray worker running that job."""
-    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
-        try:
-            if any(os.readlink(fd) == str(lock) for fd in fd_dir.iterdir()):
-                return int(fd_dir.parent.name)
-        except OSError:
-            continue
-    return None
 
 
 def _finished(study: Path) -> list[Path]:
@@ -81,9 +49,9 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
             # Mid-job: a run with a checkpoint that has not finished, while another has.
             for run in study.glob("runs/*/*/*"):
                 if done and run not in done and (run / "checkpoint" / "state.json").is_file():
-                    pid = _holder_of(run / ".lock")
-                    if pid is not None:
-                        victim, before = (run, pid), {r: _files(r) for r in done}
+                    holders = lock_holders(run)
+                    if holders:
+                        victim, before = (run, holders[0]), {r: files(r) for r in done}
                         break
         assert victim is not None, "no job was caught mid-run"
         run, pid = victim
@@ -95,21 +63,12 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
             proc.kill()
     assert proc.returncode == 0, output
     assert "will be retried" in output, output  # Ray's own retry, not a lucky finish
-    runs = sorted(study.glob("runs/*/*/*"))
-    assert [str(r.relative_to(study)) for r in runs] == [
-        f"runs/{a}/flat-contact/seed{s}" for a in ("ars", "ppo") for s in (0, 1)
-    ]
-    for r in runs:
-        assert json.loads((r / "status.json").read_text())["state"] == "finished"
-        assert len(list((r / "eval").iterdir())) == 3
-        steps = [int(line.split(",")[0]) for line in (r / "learning_curve.csv").read_text().splitlines()[1:]]
-        assert steps == sorted(set(steps)), f"{r}: a learning-curve row was written twice"
-    assert not list(study.rglob("*.tmp")), "a killed attempt left a partial write"
-    for r, files in before.items():
-        assert _files(r) == files, f"{r} was rewritten"
+    check_finished(study)
+    for r, kept in before.items():
+        assert files(r) == kept, f"{r} was rewritten"
 
     # Rerun, joining a running Ray instance by its address: nothing is redone or rewritten.
-    everything = {k: v for k, v in _files(study).items() if k != "timing.json"}
+    everything = files(study)
     context = ray.init(num_cpus=2, include_dashboard=False)
     try:
         rerun = subprocess.run(
@@ -119,7 +78,7 @@ def test_ray_study_survives_a_killed_worker_and_reruns_without_work(tmp_path):
         ray.shutdown()
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert rerun.stdout.count("already done") == 5
-    assert {k: v for k, v in _files(study).items() if k != "timing.json"} == everything
+    assert files(study) == everything
 
 
 def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path, capsys):

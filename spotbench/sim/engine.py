@@ -34,6 +34,7 @@ class SimWorld(Protocol):
     """What the environment uses of a world, whatever engine runs it."""
 
     engine: str
+    physics: PhysicsConfig
     terrain: Ground
     servos: ServoBank
     nominal_masses: dict[int, float]
