@@ -20,34 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-SMALL = {
-    "ars": ({"n_delta": 4, "n_top": 2}, 400),
-    "sac": ({"learning_starts": 100, "buffer_size": 1000}, 200),
-    "ppo": ({"rollout_length": 256, "batch_size": 64}, 256),
-}
-
 
 def _exports(folder: Path) -> list[Path]:
     from spotbench.train.export import export_run
-    from spotbench.train.runner import train
+    from spotbench.train.tiny import TINY, train_tiny
 
-    out = []
-    for algo, (overrides, steps) in SMALL.items():
-        run = train(
-            algo,
-            "flat-contact",
-            0,
-            steps,
-            folder / algo,
-            workers=1,
-            eval_every=steps,
-            eval_episodes=1,
-            horizon=50,
-            hyperparams=overrides,
-            progress=False,
-        )
-        out.append(export_run(run, folder / f"{algo}-export"))
-    return out
+    return [export_run(train_tiny(algo, folder / algo), folder / f"{algo}-export") for algo in TINY]
 
 
 def _observations(steps: int) -> list[np.ndarray]:

@@ -29,44 +29,25 @@ from spotbench.gait.bezier import GaitConfig
 from spotbench.robot import spec
 from spotbench.train.export import export_run
 from spotbench.train.policies import NORMALIZER_FILE, load_policy
-from spotbench.train.runner import train
+from spotbench.train.tiny import TINY, TINY_HORIZON, TINY_SCENARIO, train_tiny
 
-SCENARIO, HORIZON = "flat-contact", 50
-SMALL = {
-    "ars": ({"n_delta": 4, "n_top": 2}, 800),
-    "sac": (
-        {
-            "learning_starts": 200,
-            "buffer_size": 5000,
-            "checkpoint_every": 100_000,
-            "normalize_observations": False,
-            "actor_delay": 0,  # an actor that moves, so that its exported weights matter
-        },
-        400,
-    ),
-    "ppo": ({"rollout_length": 512, "batch_size": 128}, 1024),
+SAC_MOVING = {
+    "learning_starts": 200,
+    "buffer_size": 5000,
+    "checkpoint_every": 100_000,
+    "normalize_observations": False,
+    "actor_delay": 0,  # an actor that moves, so that its exported weights matter
 }
-ALGOS = tuple(SMALL)
+ALGOS = tuple(TINY)
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("runs")
     out = {}
-    for algo, (overrides, steps) in SMALL.items():
-        out[algo] = train(
-            algo,
-            SCENARIO,
-            0,
-            steps,
-            root / algo,
-            workers=1,
-            eval_every=steps,
-            eval_episodes=1,
-            horizon=HORIZON,
-            hyperparams=overrides,
-            progress=False,
-        )
+    for algo in ALGOS:
+        sac = algo == "sac"
+        out[algo] = train_tiny(algo, root / algo, SAC_MOVING if sac else None, steps=400 if sac else None)
     # A policy without an observation filter (SAC here), and the same one given ARS's filter.
     shutil.copytree(out["sac"], root / "sac-normalized")
     shutil.copy(out["ars"] / NORMALIZER_FILE, root / "sac-normalized" / NORMALIZER_FILE)
@@ -82,7 +63,7 @@ def exports(runs, tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def env():
-    e = SpotMicroEnv(config=env_config_for(SCENARIO, HORIZON))
+    e = SpotMicroEnv(config=env_config_for(TINY_SCENARIO, TINY_HORIZON))
     yield e
     e.close()
 
@@ -126,14 +107,15 @@ def test_step_replays_a_recorded_episode_to_the_joint_targets_the_env_commanded(
         # the robot's observation path: sensor readings in, the controller's own gait phases
         np.testing.assert_allclose(controller.observation(**controller.readings(obs)), obs, rtol=0, atol=1e-6)
         np.testing.assert_allclose(controller.step(obs), commanded, rtol=0, atol=1e-6)
-    assert len(targets) == HORIZON
+    assert len(targets) == TINY_HORIZON
 
 
 @pytest.mark.parametrize("name", ALGOS)
 def test_deploy_check_agrees_with_the_original_run(name, exports):
     result = deploy_check(exports[name], episodes=2)
     assert result["agree"], result["reason"]
-    assert result["max_action_error"] < 1e-5 and result["max_target_error"] == 0.0 and result["steps"] == 2 * HORIZON
+    assert result["max_action_error"] < 1e-5 and result["max_target_error"] == 0.0
+    assert result["steps"] == 2 * TINY_HORIZON
     for mine, theirs in zip(result["export"], result["original"]):
         assert mine["return"] == pytest.approx(theirs["return"], rel=1e-3, abs=1e-3)
         assert mine["distance"] == pytest.approx(theirs["distance"], rel=1e-3, abs=1e-4)
@@ -355,24 +337,10 @@ def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
 def test_the_controller_makes_the_last_action_observation_itself(tmp_path):
     """With last_action_observation the controller fills in the previous (filtered) action as
     the simulator does, and still reproduces the env's joint targets."""
-    overrides, steps = SMALL["ppo"]
     extra = {"last_action_observation": True}
-    run = train(
-        "ppo",
-        SCENARIO,
-        0,
-        steps,
-        tmp_path / "ppo",
-        workers=1,
-        eval_every=steps,
-        eval_episodes=1,
-        horizon=HORIZON,
-        hyperparams=overrides,
-        env_overrides=extra,
-        progress=False,
-    )
+    run = train_tiny("ppo", tmp_path / "ppo", env_overrides=extra)
     controller = Controller.load(export_run(run, tmp_path / "export"))
-    env = SpotMicroEnv(config=env_config_for(SCENARIO, HORIZON, **extra))
+    env = SpotMicroEnv(config=env_config_for(TINY_SCENARIO, TINY_HORIZON, **extra))
     try:
         observations, start, targets = _record(env, load_policy(run), seed=3)
     finally:

@@ -63,22 +63,9 @@ def test_a_run_and_its_export_give_each_metric_in_both_engines_with_the_gap(tiny
 
 
 def test_a_policy_trained_in_mujoco_is_carried_to_pybullet(tmp_path):
-    from spotbench.train.runner import train
+    from spotbench.train.tiny import train_tiny
 
-    run = train(
-        "ars",
-        "flat-contact",
-        0,
-        800,
-        tmp_path / "run",
-        workers=1,
-        eval_every=800,
-        eval_episodes=1,
-        horizon=50,
-        hyperparams={"n_delta": 4, "n_top": 2},
-        env_overrides={"engine": "mujoco"},
-        progress=False,
-    )
+    run = train_tiny("ars", tmp_path / "run", env_overrides={"engine": "mujoco"})
     result = sim2sim_path(run, episodes=1, terrain="rough", seconds=0.5)
     assert (result["trained_in"], result["transferred_to"], result["terrain"]) == ("mujoco", "pybullet", "rough")
     assert result["gap"]["policy"]["return_mean"]["gap_se"] == math.inf  # one seed: no standard error
