@@ -17,6 +17,7 @@ from spotbench.cli import main
 from spotbench.evaluate.watch import GIF_FRAME_STRIDE, load_walker, policy_gif
 from spotbench.report.data import Provenance, RunData, StudyData, own_condition
 from spotbench.report.gaits import gait_strip
+from spotbench.report.policies import policies_section
 from spotbench.study.layout import run_dir
 from spotbench.study.spec import make_spec
 
@@ -141,3 +142,21 @@ def test_the_report_strip_shows_the_open_loop_gait_beside_each_algorithms_best_r
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "gaits").glob("*.gif")}
     assert "\n".join(gait_strip(data, out)) == text  # the same policies: nothing rendered again
     assert {p.name: p.stat().st_mtime_ns for p in (out / "gaits").glob("*.gif")} == stamps
+
+
+def test_the_reports_policy_table_lists_every_export_beside_the_gait_and_marks_the_best(tiny_runs, tmp_path):
+    assert policies_section(_study_data(tmp_path / "bare", tiny_runs, with_exports=False), tmp_path) == []
+    study = tmp_path / "study"
+    data = _study_data(study, tiny_runs, with_exports=True)
+    data.runs[("ppo", "flat-contact", 0)].evals[own_condition("flat-contact")]["fall_rate"] = 0.25
+    data.open_loop["flat-contact"] = {own_condition("flat-contact"): {"return_mean": 0.5}}
+    rows = [line for line in policies_section(data, tmp_path) if line.startswith("| `")]
+    episodes = data.spec.final_episodes_on("flat")
+    assert rows == [
+        f"| `{study}/runs/ars/flat-contact/seed0` | ARS seed 0 | flat-contact | 1.0 ({episodes} episodes) "
+        "| 0.5 | no data |",
+        f"| `{study}/runs/ars/flat-contact/seed1` **(best)** | ARS seed 1 | flat-contact | 2.0 ({episodes} episodes) "
+        "| 0.5 | no data |",
+        f"| `{study}/runs/ppo/flat-contact/seed0` **(best)** | PPO seed 0 | flat-contact | 3.0 ({episodes} episodes) "
+        "| 0.5 | 25% |",
+    ]

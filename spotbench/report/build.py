@@ -23,6 +23,7 @@ from spotbench.report.budget import budget_note, trend
 from spotbench.report.data import StudyData, cross_condition, load_study, own_condition
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import table as _table
+from spotbench.report.policies import policies_section
 from spotbench.report.provenance import code_lines, describe, different_code
 from spotbench.report.stats import (
     BOOTSTRAP_SAMPLES,
@@ -724,6 +725,7 @@ SECTIONS: tuple[Section, ...] = (
     _budget,
     _final_performance,
     gait_strip,  # only for studies whose runs keep an export (report/gaits.py)
+    policies_section,  # likewise (report/policies.py)
     _per_seed,
     _improvement,
     _stability,

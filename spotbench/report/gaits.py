@@ -10,39 +10,21 @@ policy, seed and length stay the same (gaits/index.json records what each one sh
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 from spotbench.fileio import write_json
-from spotbench.report.data import StudyData, own_condition
+from spotbench.report.data import StudyData
 from spotbench.report.markdown import table
+from spotbench.report.policies import best_exports
 from spotbench.scenarios import parse_scenario
 from spotbench.seeds import STUDY, block
 from spotbench.sim.config import DEFAULT_ENGINE
-from spotbench.study.layout import run_dir
 
 GAITS_DIR = "gaits"
 SECONDS = 3.0
 """At most; no longer than the study's episodes."""
 SEED = block(STUDY, 1)[0]
 """The first evaluation seed: terrain, physics draw and sensor noise that every policy met."""
-
-
-def _best_exports(data: StudyData, scenario: str) -> dict[str, tuple[int, float, Path]]:
-    """Per algorithm: the seed, mean return and export of its best exported run in `scenario`."""
-    from spotbench.deploy.bundle import SPEC_FILE
-
-    best: dict[str, tuple[int, float, Path]] = {}
-    for algo in data.spec.algos:
-        scored = [
-            (value, seed)
-            for seed, value in data.seed_scores(algo, scenario, own_condition(scenario), "return_mean")
-            if math.isfinite(value) and (run_dir(data.path, algo, scenario, seed) / "export" / SPEC_FILE).is_file()
-        ]
-        if scored:
-            value, seed = max(scored)
-            best[algo] = (seed, value, run_dir(data.path, algo, scenario, seed) / "export")
-    return best
 
 
 def _render(
@@ -67,7 +49,7 @@ def _render(
 
 def gait_strip(data: StudyData, out: Path) -> list[str]:
     """The section's Markdown (nothing when no run of the study has an export)."""
-    strips = {scenario: _best_exports(data, scenario) for scenario in data.scenarios}
+    strips = {scenario: best_exports(data, scenario) for scenario in data.scenarios}
     if not any(strips.values()):
         return []
     from spotbench.envs.config import EnvConfig
