@@ -430,7 +430,7 @@ def test_the_budget_says_which_algorithms_were_still_improving(tmp_path):
     text = _report(study)
     assert "at this study's budget, 300,000 env steps per run, not the paper's 4,000,000 (7.5 % of it)" in text
     assert "| ARS | flat-contact | 5 |" in text and "| levelled off |" in text
-    assert "| SAC | flat-contact | 5 | 10.1 ± 0.294 | still improving |" in text
+    assert "| SAC | flat-contact | 5 | 30,000 | 10.1 ± 0.294 | still improving |" in text  # the curves end at 30 k
     assert "| PPO | flat-contact | 5 |" in text and "| declining |" in text
     row = claim_row(load_study(study), CLAIMS[0])
     assert row[4] == "could change: SAC still improving (flat-contact), PPO declining (flat-contact)"
@@ -515,3 +515,13 @@ def test_the_transfer_gap_is_shown_only_for_a_study_with_sim2sim_results(tmp_pat
     (study / SEED0 / "eval" / "sim2sim.json").write_text('{"trained_in": "pybullet"}')
     with pytest.raises(UsageError, match="sim2sim.json has no"):
         write_report(study)
+
+
+def test_the_budget_table_gives_the_env_steps_each_cell_used(tmp_path):
+    study = make_study(tmp_path / "study", seeds=2)
+    curve = study / "runs" / "ars" / "flat-contact" / "seed1" / "learning_curve.csv"
+    curve.write_text(curve.read_text().replace("\n30000,", "\n25700,"))  # an ARS run short of the budget
+    text = _report(study).split("## Budget", 1)[1].split("\n## ", 1)[0]
+    assert "| ARS | flat-contact | 2 | 25,700 to 30,000 |" in text
+    assert "| PPO | flat-contact | 2 | 30,000 |" in text
+    assert "| open-loop gait | flat-contact | — | — |" in text

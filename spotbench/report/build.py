@@ -388,12 +388,15 @@ def _budget(data: StudyData, out: Path) -> list[str]:
         "(mean evaluation return of each, Σ eq. 5 reward per episode); below, the mean change over seeds ± 2 standard "
         "errors (seed to seed). *Still improving* when the whole ± 2 SE range is above 0, *declining* when below, "
         "otherwise *levelled off*. A claim whose algorithms were still moving could change with a larger budget "
-        "(the claims table says which).",
+        "(the claims table says which). *Env steps used* is each run's count at its end (least to most): ARS "
+        "never starts an update that could exceed the budget (two full-horizon rollouts per direction), so it "
+        "ends up to one such update short; SAC stops at the budget, PPO at the end of the rollout that reaches it.",
         "",
     ]
     rows = []
     for sc in data.scenarios:
         for algo in data.spec.algos:
+            used = _steps_used(data, algo, sc)
             t = trend(data, algo, sc)
             if not t.changes:
                 change = "no data"
@@ -401,10 +404,23 @@ def _budget(data: StudyData, out: Path) -> list[str]:
                 change = f"{fmt(t.mean)} (one run: no standard error)"
             else:
                 change = f"{fmt(t.mean)} ± {fmt(2 * t.se)}"
-            rows.append([algo.upper(), sc, str(len(t.changes)), change, t.status])
+            rows.append([algo.upper(), sc, str(len(t.changes)), used, change, t.status])
         baseline = _baseline(data, sc)
-        rows.append(["open-loop gait", sc, "—", f"0 (a fixed policy: {fmt(baseline)} throughout)", "—"])
-    return lines + _table(["policy", "scenario", "runs", "change over the last quarter", "at the end"], rows)
+        rows.append(["open-loop gait", sc, "—", "—", f"0 (a fixed policy: {fmt(baseline)} throughout)", "—"])
+    header = ["policy", "scenario", "runs", "env steps used", "change over the last quarter", "at the end"]
+    return lines + _table(header, rows)
+
+
+def _steps_used(data: StudyData, algo: str, scenario: str) -> str:
+    """The least and most env steps the finished runs of a cell took (their curves' last points)."""
+    used = sorted(
+        int(max(r["env_steps"] for r in run.curve))
+        for (a, sc, _), run in data.runs.items()
+        if a == algo and sc == scenario and run.curve
+    )
+    if not used:
+        return "no data"
+    return f"{used[0]:,}" if used[0] == used[-1] else f"{used[0]:,} to {used[-1]:,}"
 
 
 def _baseline(data: StudyData, scenario: str) -> float:
