@@ -10,11 +10,15 @@ roofline of its update.
      the start and the end), with SAC's update computed by SB3 (`--set update=sb3`, the exact
      float32 update), by the lean update in float32, and by the lean update at the precision
      `auto` resolves to on this CPU (the default).
+   - with `--sbx-python PYTHON` (an interpreter where `sbx-rl`, SAC in JAX, is installed; it is
+     not a spotbench dependency): plain SBX SAC, the same plain SAC as SB3's, its update compiled
+     by XLA on one thread.
 2. The updates alone (`model.train` on a filled buffer) for each update and precision.
 3. The roofline: the FLOPs of one SmoothSAC update (its matrix products), this CPU's rate for a
    256x256x256 product in each precision, and how close each update comes to that bound.
 
     python benchmarks/sac_speed.py [--steps 6000] [--repeats 2] [--core 0] [--json out.json]
+                                   [--sbx-python /path/to/venv-with-sbx/bin/python]
     python benchmarks/sac_speed.py --smoke     # a few hundred steps: that it runs, not how fast
 """
 
@@ -36,9 +40,11 @@ from spotbench.train.hyperparams import SACParams, params_for
 from spotbench.train.precision import fast_bfloat16, resolve_precision
 
 SCENARIO = "flat-contact"
-PLAIN_SB3 = """
-import sys, torch, gymnasium, spotbench
-from stable_baselines3 import SAC
+PLAIN = """
+import os, sys
+os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"  # SBX: one thread
+import torch, gymnasium, spotbench
+from {library} import SAC
 torch.set_num_threads(1)
 env = gymnasium.make("spotbench/SpotMicro-v0")
 model = SAC("MlpPolicy", env, batch_size=256, learning_starts={starts}, train_freq=1, gradient_steps=1,
@@ -58,14 +64,17 @@ def cpu_name() -> str:
     return names[0] if names else platform.machine()
 
 
-def commands(steps: int, starts: int, folder: Path) -> dict[str, list[str]]:
+def commands(steps: int, starts: int, folder: Path, sbx_python: str | None = None) -> dict[str, list[str]]:
     """The command lines compared, by name."""
     spotbench = [sys.executable, "-m", "spotbench.cli", "train", "--algo", "sac", "--steps", str(steps)]
     spotbench += ["--eval-every", str(steps), "--eval-episodes", "1", "--no-progress"]
     spotbench += ["--set", f"learning_starts={starts}"]
     local = resolve_precision("auto", "cpu")
-    return {
-        "plain SB3 SAC (float32)": [sys.executable, "-c", PLAIN_SB3.format(steps=steps, starts=starts)],
+    sizes = {"steps": steps, "starts": starts}
+    plain = {"plain SB3 SAC (float32)": [sys.executable, "-c", PLAIN.format(library="stable_baselines3", **sizes)]}
+    if sbx_python:
+        plain["plain SBX SAC (JAX, float32)"] = [sbx_python, "-c", PLAIN.format(library="sbx", **sizes)]
+    return plain | {
         "spotbench train, update=sb3 (float32)": [*spotbench, "--set", "update=sb3", "--out", str(folder / "a")],
         "spotbench train, update=lean float32": [
             *spotbench,
@@ -141,6 +150,7 @@ def main() -> None:
     parser.add_argument("--core", type=int, default=0, help="the one core every measurement runs on")
     parser.add_argument("--smoke", action="store_true", help="a few hundred steps: check that it runs")
     parser.add_argument("--json", help="also write the results here")
+    parser.add_argument("--sbx-python", help="a Python with sbx-rl installed: also time plain SBX SAC (JAX)")
     args = parser.parse_args()
     steps, starts, repeats = (300, 100, 1) if args.smoke else (args.steps, 1000, args.repeats)
     os.sched_setaffinity(0, {args.core})
@@ -148,7 +158,7 @@ def main() -> None:
     walls: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory(prefix="spotbench-sac-speed-") as tmp:
         for turn in range(repeats):
-            for name, command in commands(steps, starts, Path(tmp) / str(turn)).items():
+            for name, command in commands(steps, starts, Path(tmp) / str(turn), args.sbx_python).items():
                 walls.setdefault(name, []).append(timed(command, args.core))
                 print(f"  {name}: {steps / walls[name][-1]:.1f} env steps/s", flush=True)
     rates = {name: steps / min(w) for name, w in walls.items()}
