@@ -223,6 +223,7 @@ def test_numbers_are_formatted_for_people(value, text):
         ([(1.0, 1.0), (0.9, 1.0)], 2, "not resolved: 2 runs per cell (our data point the same direction as the paper)"),
         ([(0.0, 0.0), (0.9, 1.0)], 2, "not resolved: 2 runs per cell (our data point the opposite direction)"),
         ([(0.3, 0.9)], 2, "not resolved: 2 runs per cell"),
+        ([(0.3, 0.9)], 1, "not resolved: 1 run per cell"),
         ([(float("nan"), float("nan"))], 5, "no data"),
         ([], 5, "no data"),
     ],

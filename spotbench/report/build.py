@@ -183,11 +183,12 @@ def verdict(intervals: Sequence[tuple[float, float]], runs: int) -> str:
     above = [low > 0.5 for low, _ in intervals]
     below = [high < 0.5 for _, high in intervals]
     if runs < MIN_SEEDS_FOR_VERDICT:
+        few = f"not resolved: {runs} run{'s' if runs != 1 else ''} per cell"
         if all(above):
-            return f"not resolved: {runs} runs per cell (our data point the same direction as the paper)"
+            return f"{few} (our data point the same direction as the paper)"
         if any(below):
-            return f"not resolved: {runs} runs per cell (our data point the opposite direction)"
-        return f"not resolved: {runs} runs per cell"
+            return f"{few} (our data point the opposite direction)"
+        return few
     if all(above):
         return "supported"
     if any(below):
