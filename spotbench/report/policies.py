@@ -37,9 +37,14 @@ def best_exports(data: StudyData, scenario: str) -> dict[str, tuple[int, float, 
     for algo in data.spec.algos:
         runs = exported_runs(data, algo, scenario)
         if runs:
-            seed, value, folder = max(runs, key=lambda r: (r[1], -r[0]))
+            seed, value, folder = _best(runs)
             best[algo] = (seed, value, folder / "export")
     return best
+
+
+def _best(runs: list[tuple[int, float, Path]]) -> tuple[int, float, Path]:
+    """The run of highest return; the lower seed on a tie."""
+    return max(runs, key=lambda r: (r[1], -r[0]))
 
 
 def _percent(fraction: float) -> str:
@@ -53,11 +58,12 @@ def policies_section(data: StudyData, out: Path) -> list[str]:
         condition = own_condition(scenario)
         episodes = data.spec.final_episodes_on(parse_scenario(scenario)[0])
         gait = data.open_loop_score(scenario, condition, "return_mean")
-        best = best_exports(data, scenario)
         for algo in data.spec.algos:
             falls = dict(data.seed_scores(algo, scenario, condition, "fall_rate"))
-            for seed, value, folder in exported_runs(data, algo, scenario):
-                marked = " **(best)**" if best[algo][0] == seed else ""
+            runs = exported_runs(data, algo, scenario)
+            best_seed = _best(runs)[0] if runs else None
+            for seed, value, folder in runs:
+                marked = " **(best)**" if seed == best_seed else ""
                 rows.append(
                     [
                         f"`{folder}`{marked}",
