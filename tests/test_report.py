@@ -512,6 +512,8 @@ def test_the_transfer_gap_is_shown_only_for_a_study_with_sim2sim_results(tmp_pat
         "- SAC in flat-contact: 2 of 3 runs beat the open-loop gait in pybullet; 1 of those 2 still do in mujoco."
         in section
     )
+    assert "![sim-to-sim per run](fig_transfer.png)" in section
+    assert (study / "report" / "fig_transfer.png").stat().st_size > 10_000
 
     (study / SEED0 / "eval" / "sim2sim.json").write_text('{"trained_in": "pybullet"}')
     with pytest.raises(UsageError, match="sim2sim.json has no"):

@@ -705,7 +705,9 @@ def _transfer(data: StudyData, out: Path) -> list[str]:
         f"beat the gait in {own}",
         f"survive in {other}",
     ]
-    return lines + _table(header, rows) + verdicts + [""]
+    figures.transfer(results, data.scenarios, out / "fig_transfer.png", _caption(data))
+    figure = ["", "![sim-to-sim per run](fig_transfer.png)", ""]
+    return lines + _table(header, rows) + verdicts + figure
 
 
 def _claims(data: StudyData, out: Path) -> list[str]:

@@ -202,3 +202,41 @@ def seed_returns(data: StudyData, path: Path, caption: str) -> Path:
         ax.set_ylabel("evaluation return")
         ax.grid(axis="y", alpha=0.3)
     return _save(fig, path, caption)
+
+
+def transfer(results: dict[tuple[str, str, int], dict], scenarios: list[str], path: Path, caption: str) -> Path:
+    """Sim-to-sim: each run's return in the engine it trained in (x) against the other engine (y),
+    one dot per seed labelled with its seed, per training scenario; the open-loop gait as a grey
+    square, its return in the other engine as a dotted line (a policy well below it does not
+    survive the change), and y = x, where nothing is lost."""
+    first = next(iter(results.values()))
+    own, other = first["trained_in"], first["transferred_to"]
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 4.2), squeeze=False)
+    for ax, sc in zip(axes.flat, scenarios):
+        cell = {key: r for key, r in results.items() if key[1] == sc}
+        if not cell:
+            ax.set_visible(False)
+            continue
+        points = []
+        for (algo, _, seed), r in sorted(cell.items()):
+            ret = r["gap"]["policy"]["return_mean"]
+            points.append((ret["own"], ret["other"]))
+            ax.scatter(ret["own"], ret["other"], color=COLORS[algo], s=22, zorder=3, label=algo.upper())
+            ax.annotate(str(seed), (ret["own"], ret["other"]), fontsize=6, ha="left", va="bottom")
+        gait = next(iter(cell.values()))["gap"]["open_loop"]["return_mean"]
+        points.append((gait["own"], gait["other"]))
+        ax.scatter(
+            gait["own"], gait["other"], color=COLORS[OPEN_LOOP], marker="s", s=26, zorder=3, label="open-loop gait"
+        )
+        ax.axhline(gait["other"], color=COLORS[OPEN_LOOP], ls=":", lw=1)
+        low, high = float(np.min(points)), float(np.max(points))
+        pad = 0.05 * (high - low or 1.0)
+        ax.plot([low - pad, high + pad], [low - pad, high + pad], color="#999999", ls="--", lw=0.8)
+        handles, labels = ax.get_legend_handles_labels()
+        unique = dict(zip(labels, handles))
+        ax.legend(unique.values(), unique.keys(), fontsize=7)
+        ax.set_xlabel(f"return in {own} (trained here)")
+        ax.set_ylabel(f"return in {other}")
+        ax.set_title(f"{sc}: sim-to-sim per run", fontsize=9)
+        ax.grid(alpha=0.3)
+    return _save(fig, path, caption)

@@ -374,12 +374,11 @@ class MujocoWorld:
                 d.ctrl[:] = drive
                 d.ctrl /= servos.stall_torque
                 energy += servos.power * hold
-            n = min(every - servos._step % every, substeps - done)
+            n = min(servos.steps_to_update(), substeps - done)
             t0 = clock()
             step(m, d, n)
             physics += clock() - t0
-            for _ in range(n):
-                servos.tick()
+            servos.tick(n)
             done += n
         self.physics_time += physics
         return energy

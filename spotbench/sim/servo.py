@@ -105,9 +105,13 @@ class ServoBank:
         """Whether the servo chip updates its drive at this physics step."""
         return self._step % self.update_steps == 0
 
-    def tick(self) -> None:
-        """Advance the servo clock by one physics step."""
-        self._step += 1
+    def tick(self, steps: int = 1) -> None:
+        """Advance the servo clock by `steps` physics steps."""
+        self._step += steps
+
+    def steps_to_update(self) -> int:
+        """Physics steps from now to the chip's next update (update_steps when one is due now)."""
+        return self.update_steps - self._step % self.update_steps
 
     def update_from_states(self, states: Iterable[Sequence[float]]) -> list[float]:
         """The chip's update: new duty torques, held until the next update, from rows that start
