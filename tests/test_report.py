@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 import warnings
@@ -242,6 +243,25 @@ def test_claims_are_judged_in_the_right_direction(tmp_path):
     assert "IQM return (Σ eq. 5 reward per episode): ARS -3.00, SAC -28.0, PPO -18.0" in row[2]
 
 
+def test_the_summary_comes_first_and_gives_the_claims_tables_verdicts(tmp_path):
+    study = make_study(tmp_path / "five", seeds=5)
+    shutil.rmtree(study / "runs" / "sac" / "flat-contact" / "seed4")  # one cell short of its seeds
+    text = _report(study)
+    assert text.index("## Summary") < text.index("## Set-up") < text.index("## The paper's claims beside ours")
+    summary = text.split("## Summary\n", 1)[1].split("\n## ", 1)[0]
+    assert "Verdicts at 30,000 env steps per run (the paper trained for 4,000,000), 4 to 5 runs per cell" in summary
+    assert f"trained at commit `{COMMIT['sha'][:10]}`, one code (env fingerprint `{'e' * 16}`)" in summary
+    claims = text.split("## The paper's claims beside ours", 1)[1]
+    full = [line.split(" | ") for line in claims.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    short = [line.split(" | ") for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert len(short) == len(CLAIMS) == len(full)
+    for brief, whole in zip(short, full):
+        assert brief[:2] == whole[:2]  # the claim and the paper's numbers
+        assert whole[2].startswith(brief[2]) and "P(" not in brief[2]  # our IQMs, without the probabilities
+        assert brief[3].rstrip(" |") == whole[3]  # the same verdict
+    assert short[0][3].startswith("supported")
+
+
 def test_report_imports_neither_torch_nor_pybullet(tmp_path):
     study = make_study(tmp_path / "study", seeds=2)
     code = (
@@ -456,7 +476,7 @@ def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
 def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
     text = _report(make_study(tmp_path / "study", seeds=5))
     tables = re.findall(r"(?:^\|.*\n)+", text, flags=re.M)
-    assert len(tables) == 7  # one code, budget, final performance, per seed, improvement, energy, claims
+    assert len(tables) == 8  # summary, one code, budget, final performance, per seed, improvement, energy, claims
     for table in tables:
         assert "open-loop gait" in table, table
     assert "| ARS | flat-contact | 35.0 | 36.0 | 37.0 | 38.0 | 39.0 |" in text  # the per-seed table

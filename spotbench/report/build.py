@@ -24,7 +24,7 @@ from spotbench.report.data import StudyData, cross_condition, load_study, own_co
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import table as _table
 from spotbench.report.policies import policies_section
-from spotbench.report.provenance import code_lines, describe, different_code
+from spotbench.report.provenance import by_value, code_lines, commits, describe, different_code
 from spotbench.report.stats import (
     BOOTSTRAP_SAMPLES,
     iqm_ci,
@@ -710,7 +710,39 @@ def _transfer(data: StudyData, out: Path) -> list[str]:
     return lines + _table(header, rows) + verdicts + figure
 
 
-def _claims(data: StudyData, out: Path) -> list[str]:
+def _runs_per_cell(data: StudyData) -> str:
+    """How many runs the study's cells (algorithm x scenario) hold, against the planned seeds."""
+    cells = [(a, sc) for a in data.spec.algos for sc in data.scenarios]
+    counts = sorted(sum(1 for key in data.runs if key[:2] == cell) for cell in cells)
+    held = str(counts[0]) if counts[0] == counts[-1] else f"{counts[0]} to {counts[-1]}"
+    return f"{held} runs per cell of the {data.spec.seeds} planned"
+
+
+def summary(data: StudyData, rows: Sequence[Sequence[str]]) -> list[str]:
+    """The verdicts in short, before everything else: per claim the paper's numbers, our IQMs and
+    the verdict, with the budget, the seeds and the code behind them. The README's summary is
+    this table, so that the two cannot disagree."""
+    provenances = {key: run.provenance for key, run in data.runs.items()}
+    reason = different_code(data, data.spec.algos, data.scenarios)
+    code = (
+        f"one code (env fingerprint `{next(iter(by_value(provenances, 'env')))}`)"
+        if reason is None
+        else f"not one code ({reason})"
+    )
+    lines = [
+        "## Summary",
+        "",
+        f"Verdicts at {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}), "
+        f"{_runs_per_cell(data)}, trained at commit "
+        f"{commits(provenances.values())}, {code}; made by `spotbench report STUDY_DIR`. The claims table at the "
+        "end gives the probabilities of improvement behind each verdict and whether a larger budget could change it.",
+        "",
+    ]
+    short = [[claim, paper, ours.split("; P(", 1)[0], result] for claim, paper, ours, result, _ in rows]
+    return lines + _table(["claim (paper)", "paper's numbers", "ours (IQM over seeds)", "verdict"], short)
+
+
+def _claims(data: StudyData, rows: Sequence[Sequence[str]]) -> list[str]:
     lines = [
         "## The paper's claims beside ours",
         "",
@@ -734,7 +766,7 @@ def _claims(data: StudyData, out: Path) -> list[str]:
         "",
     ]
     header = ["claim (paper)", "paper's numbers", "ours", "verdict", "with a larger budget"]
-    return lines + _table(header, [claim_row(data, c) for c in CLAIMS])
+    return lines + _table(header, [list(r) for r in rows])
 
 
 SECTIONS: tuple[Section, ...] = (
@@ -751,8 +783,8 @@ SECTIONS: tuple[Section, ...] = (
     _energy,
     _terrain,
     _transfer,  # only for studies with sim-to-sim results (`spotbench sim2sim STUDY_DIR`)
-    _claims,
 )
+"""The report's sections between its summary and its claims table, in order."""
 
 
 def write_report(study_dir: Path) -> Path:
@@ -760,8 +792,10 @@ def write_report(study_dir: Path) -> Path:
     data = load_study(study_dir)
     out = Path(study_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"# spotbench study report: `{data.spec.preset}`", ""]
+    rows = [claim_row(data, c) for c in CLAIMS]
+    lines = [f"# spotbench study report: `{data.spec.preset}`", "", *summary(data, rows)]
     for section in SECTIONS:
         lines += section(data, out)
+    lines += _claims(data, rows)
     atomic_write_text(out / "report.md", "\n".join(lines).rstrip("\n") + "\n")
     return out / "report.md"

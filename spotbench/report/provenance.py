@@ -75,7 +75,7 @@ def code_lines(data: StudyData) -> list[str]:
                 str(len(mine)),
                 _values(by_value(mine, "env")),
                 _values(by_value(mine, "trainer")),
-                _commits(mine.values()),
+                commits(mine.values()),
             ]
         )
     references = {("open-loop", sc, 0): p for sc, p in data.open_loop_provenance.items() if data.open_loop.get(sc)}
@@ -86,7 +86,7 @@ def code_lines(data: StudyData) -> list[str]:
                 str(len(references)),
                 _values(by_value(references, "env")),
                 "— (no training)",
-                _commits(references.values()),
+                commits(references.values()),
             ]
         )
     env_all = by_value({**runs, **references}, "env")
@@ -147,7 +147,8 @@ def _values(groups: dict[str | None, list[Key]]) -> str:
     )
 
 
-def _commits(provenances: Iterable[Provenance]) -> str:
+def commits(provenances: Iterable[Provenance]) -> str:
+    """The commits the runs were trained at, with how many runs each where there are several."""
     counts: dict[str, int] = {}
     for prov in provenances:
         counts[prov.commit_label] = counts.get(prov.commit_label, 0) + 1
