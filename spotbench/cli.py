@@ -102,16 +102,16 @@ def _bench(args: argparse.Namespace) -> int:
     else:
         print(
             f"{'engine':8} {'terrain':8} {'env steps/s':>12} {'real-time factor':>17} {'physics share':>14} "
-            f"{'physics limit':>14}"
+            f"{'chip share':>11} {'physics limit':>14}"
         )
         for r in rows:
             print(
                 f"{r['engine']:8} {r['terrain']:8} {r['env_steps_per_s']:12.0f} {r['real_time_factor']:17.1f} "
-                f"{r['physics_share']:14.2f} {r['physics_limit_steps_per_s']:14.0f}"
+                f"{r['physics_share']:14.2f} {r['chip_share']:11.2f} {r['physics_limit_steps_per_s']:14.0f}"
             )
         print(
-            "(physics share: wall time inside the engine's step, timed in the env; "
-            "limit: env steps/s if Python cost nothing)"
+            "(physics share: wall time inside the engine's step, timed in the env; chip share: in the servo "
+            "chip's updates; the rest is the env's own Python; limit: env steps/s if Python cost nothing)"
         )
     return 0
 

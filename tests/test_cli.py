@@ -39,6 +39,7 @@ def test_bench_json_reports_env_and_physics_rates():
     assert [r["terrain"] for r in rows] == ["flat", "rough"]
     for r in rows:
         assert r["env_steps_per_s"] > 0 and 0.0 < r["physics_share"] < 1.0
+        assert 0.0 < r["chip_share"] < 1.0 - r["physics_share"]
         assert r["real_time_factor"] == pytest.approx(r["env_steps_per_s"] * 0.02)
         assert r["physics_limit_steps_per_s"] > r["env_steps_per_s"]
 

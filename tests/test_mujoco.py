@@ -270,3 +270,4 @@ def test_bench_times_both_engines_side_by_side(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [r["engine"] for r in rows] == ["pybullet", "mujoco"]
     assert all(r["env_steps_per_s"] > 0 and 0.0 < r["physics_share"] < 1.0 for r in rows)
+    assert all(0.0 < r["chip_share"] < 1.0 - r["physics_share"] for r in rows)

@@ -3,8 +3,8 @@
 The denominator is honest by construction: the world times every call into its engine's step
 (World.physics_time: PyBullet's stepSimulation, MuJoCo's mj_step and the mj_forward that reads its
 state), so the physics share is measured inside the very environment, on the very trajectory, with
-nothing replayed. The rest of the wall time is the Python layer: servo chip, sensors, gait, IK,
-reward, resets.
+nothing replayed. The servo chip's updates are timed the same way (World.chip_time); the rest of
+the wall time is the environment's Python: sensors, gait, IK, reward, resets.
 """
 
 from __future__ import annotations
@@ -22,9 +22,13 @@ class Throughput:
     terrain: str
     env_steps_per_s: float
     physics_share: float
-    """Fraction of the env's wall time spent inside stepSimulation."""
+    """Fraction of the env's wall time spent inside the engine's step."""
     control_dt: float
     engine: str = "pybullet"
+    chip_share: float = 0.0
+    """Fraction spent in the servo chip's updates (the same Python in every engine); the rest,
+    1 - physics_share - chip_share, is the environment's own Python: gait, IK, sensors, reward,
+    reading the state and contacts, resets."""
 
     @property
     def real_time_factor(self) -> float:
@@ -51,13 +55,15 @@ def measure(terrain: str, steps: int = 3000, seed: int = 0, engine: str = "pybul
     try:
         action = np.zeros(env.action_space.shape)
         env.reset(seed=seed)
-        env.world.physics_time = 0.0
+        env.world.physics_time = env.world.chip_time = 0.0
         t0 = time.perf_counter()
         for _ in range(steps):
             _, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 env.reset()
         wall = time.perf_counter() - t0
-        return Throughput(terrain, steps / wall, env.world.physics_time / wall, env.dt, engine)
+        return Throughput(
+            terrain, steps / wall, env.world.physics_time / wall, env.dt, engine, env.world.chip_time / wall
+        )
     finally:
         env.close()

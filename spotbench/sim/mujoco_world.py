@@ -217,6 +217,9 @@ class MujocoWorld:
         self._viewer = None
         self.physics_time = 0.0
         """Wall-clock seconds spent inside MuJoCo (mj_step, and the mj_forward that reads the state)."""
+        self.chip_time = 0.0
+        """Wall-clock seconds spent in the servo chip's updates (reading the joints, the chip's loop,
+        writing the actuators' controls)."""
         mujoco.mj_forward(m, d)
         if gui:
             self._open_viewer()
@@ -365,14 +368,16 @@ class MujocoWorld:
         every = servos.update_steps
         hold = every * self.physics.dt
         qadr, dadr = self._qadr, self._dadr
-        energy = physics = 0.0
+        energy = physics = chip = 0.0
         done = 0
         step, clock = mujoco.mj_step, time.perf_counter
         while done < substeps:
             if servos.due():
+                t0 = clock()
                 drive = servos.update_from_states(zip(d.qpos[qadr].tolist(), d.qvel[dadr].tolist()))
                 d.ctrl[:] = drive
                 d.ctrl /= servos.stall_torque
+                chip += clock() - t0
                 energy += servos.power * hold
             n = min(servos.steps_to_update(), substeps - done)
             t0 = clock()
@@ -381,6 +386,7 @@ class MujocoWorld:
             servos.tick(n)
             done += n
         self.physics_time += physics
+        self.chip_time += chip
         return energy
 
     # --- display ----------------------------------------------------------------------------

@@ -72,6 +72,8 @@ class World:
         self.physics_time = 0.0
         """Wall-clock seconds spent inside PyBullet's stepSimulation: the honest denominator of
         the environment's overhead (spotbench.envs.benchmark)."""
+        self.chip_time = 0.0
+        """Wall-clock seconds spent in the servo chip's updates (getJointStates and the chip's loop)."""
 
     @property
     def last_torque(self) -> np.ndarray:
@@ -189,7 +191,8 @@ class World:
         the joints are read and new duty torques computed; every physics step the duty torques are
         applied (PyBullet clears applied torques after each step) and PyBullet adds the joint
         damping. Returns the mechanical energy the servos delivered, sum |tau * qd| * dt (J),
-        evaluated at the chip updates. Time inside stepSimulation accumulates in physics_time."""
+        evaluated at the chip updates. Time inside stepSimulation accumulates in physics_time, time
+        in the chip's updates in chip_time."""
         c, robot, joints, mode = self.client, self.robot, self.joint_ids, pb.TORQUE_CONTROL
         servos = self.servos
         get_states, set_motors, step, clock = (
@@ -199,11 +202,13 @@ class World:
             time.perf_counter,
         )
         hold = servos.update_steps * self.physics.dt
-        energy = physics = 0.0
+        energy = physics = chip = 0.0
         drive = servos.drive
         for _ in range(substeps):
             if servos.due():
+                t0 = clock()
                 drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
+                chip += clock() - t0
                 energy += servos.power * hold
             set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
             t0 = clock()
@@ -211,6 +216,7 @@ class World:
             physics += clock() - t0
             servos.tick()
         self.physics_time += physics
+        self.chip_time += chip
         return energy
 
     def render(self, mode: str, target: list[float]) -> np.ndarray | None:
