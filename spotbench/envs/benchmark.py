@@ -23,12 +23,12 @@ class Throughput:
     env_steps_per_s: float
     physics_share: float
     """Fraction of the env's wall time spent inside the engine's step."""
+    chip_share: float
+    """Fraction spent in the servo chip's updates (the same Python in every engine) and in handing
+    its drive to the engine; the rest, 1 - physics_share - chip_share, is the environment's own
+    Python and its reads of the engine's state: gait, IK, sensors, reward, contacts, resets."""
     control_dt: float
     engine: str = "pybullet"
-    chip_share: float = 0.0
-    """Fraction spent in the servo chip's updates (the same Python in every engine); the rest,
-    1 - physics_share - chip_share, is the environment's own Python: gait, IK, sensors, reward,
-    reading the state and contacts, resets."""
 
     @property
     def real_time_factor(self) -> float:
@@ -62,8 +62,7 @@ def measure(terrain: str, steps: int = 3000, seed: int = 0, engine: str = "pybul
             if terminated or truncated:
                 env.reset()
         wall = time.perf_counter() - t0
-        return Throughput(
-            terrain, steps / wall, env.world.physics_time / wall, env.dt, engine, env.world.chip_time / wall
-        )
+        world = env.world
+        return Throughput(terrain, steps / wall, world.physics_time / wall, world.chip_time / wall, env.dt, engine)
     finally:
         env.close()

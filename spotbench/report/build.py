@@ -1,8 +1,9 @@
 """`spotbench report STUDY_DIR`: figures and report.md, our results beside the paper's.
 
-The document is a sequence of sections (SECTIONS), each a function from the study's data to its
-Markdown lines, drawing its figure if it has one; the paper's claims are data (CLAIMS), tested by
-one function. Reads JSON and CSV, draws PNGs: it imports neither torch nor PyBullet.
+The document is a summary of the verdicts, a sequence of sections (SECTIONS), each a function from
+the study's data to its Markdown lines, drawing its figure if it has one, and the claims table; the
+paper's claims are data (CLAIMS), judged by one function whose rows feed both summary and table.
+Reads JSON and CSV, draws PNGs: it imports neither torch nor PyBullet.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from spotbench.report.data import StudyData, cross_condition, load_study, own_co
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import table as _table
 from spotbench.report.policies import policies_section
-from spotbench.report.provenance import by_value, code_lines, commits, describe, different_code
+from spotbench.report.provenance import code_lines, commits, describe, different_code, shared_env_fingerprint
 from spotbench.report.stats import (
     BOOTSTRAP_SAMPLES,
     iqm_ci,
@@ -705,7 +706,9 @@ def _transfer(data: StudyData, out: Path) -> list[str]:
         f"beat the gait in {own}",
         f"survive in {other}",
     ]
-    figures.transfer(results, data.scenarios, out / "fig_transfer.png", _caption(data))
+    drawn = [sc for sc in data.scenarios if any(key[1] == sc for key in results)]
+    caption = f"spotbench preset {data.spec.preset}: one dot per run, its final policy on the sim2sim seeds"
+    figures.transfer(results, drawn, (own, other), out / "fig_transfer.png", caption)
     figure = ["", "![sim-to-sim per run](fig_transfer.png)", ""]
     return lines + _table(header, rows) + verdicts + figure
 
@@ -720,22 +723,20 @@ def _runs_per_cell(data: StudyData) -> str:
 
 def summary(data: StudyData, rows: Sequence[Sequence[str]]) -> list[str]:
     """The verdicts in short, before everything else: per claim the paper's numbers, our IQMs and
-    the verdict, with the budget, the seeds and the code behind them. The README's summary is
-    this table, so that the two cannot disagree."""
-    provenances = {key: run.provenance for key, run in data.runs.items()}
+    the verdict, with the budget, the seeds and the code behind them. Its rows are the claims
+    table's own, shortened, so that the two cannot disagree; the README's summary copies it."""
+    trained = commits(run.provenance for run in data.runs.values())
     reason = different_code(data, data.spec.algos, data.scenarios)
     code = (
-        f"one code (env fingerprint `{next(iter(by_value(provenances, 'env')))}`)"
-        if reason is None
-        else f"not one code ({reason})"
+        f"one code (env fingerprint `{shared_env_fingerprint(data)}`)" if reason is None else f"not one code ({reason})"
     )
     lines = [
         "## Summary",
         "",
         f"Verdicts at {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}), "
-        f"{_runs_per_cell(data)}, trained at commit "
-        f"{commits(provenances.values())}, {code}; made by `spotbench report STUDY_DIR`. The claims table at the "
-        "end gives the probabilities of improvement behind each verdict and whether a larger budget could change it.",
+        f"{_runs_per_cell(data)}, trained at {'commits' if ', ' in trained else 'commit'} {trained}, {code}; made "
+        "by `spotbench report STUDY_DIR`. The claims table at the end gives the probabilities of improvement behind "
+        "each verdict and whether a larger budget could change it.",
         "",
     ]
     short = [[claim, paper, ours.split("; P(", 1)[0], result] for claim, paper, ours, result, _ in rows]

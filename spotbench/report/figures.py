@@ -204,19 +204,17 @@ def seed_returns(data: StudyData, path: Path, caption: str) -> Path:
     return _save(fig, path, caption)
 
 
-def transfer(results: dict[tuple[str, str, int], dict], scenarios: list[str], path: Path, caption: str) -> Path:
+def transfer(
+    results: dict[tuple[str, str, int], dict], scenarios: list[str], engines: tuple[str, str], path: Path, caption: str
+) -> Path:
     """Sim-to-sim: each run's return in the engine it trained in (x) against the other engine (y),
-    one dot per seed labelled with its seed, per training scenario; the open-loop gait as a grey
-    square, its return in the other engine as a dotted line (a policy well below it does not
-    survive the change), and y = x, where nothing is lost."""
-    first = next(iter(results.values()))
-    own, other = first["trained_in"], first["transferred_to"]
+    one dot per seed labelled with its seed, per training scenario that has results; the open-loop
+    gait as a grey square, its return in the other engine as a dotted line (a policy well below it
+    does not survive the change), and y = x, where nothing is lost."""
+    own, other = engines
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 4.2), squeeze=False)
     for ax, sc in zip(axes.flat, scenarios):
         cell = {key: r for key, r in results.items() if key[1] == sc}
-        if not cell:
-            ax.set_visible(False)
-            continue
         points = []
         for (algo, _, seed), r in sorted(cell.items()):
             ret = r["gap"]["policy"]["return_mean"]

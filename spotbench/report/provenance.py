@@ -60,6 +60,12 @@ def different_code(data: StudyData, algos: Sequence[str], scenarios: Sequence[st
     return None
 
 
+def shared_env_fingerprint(data: StudyData) -> str | None:
+    """The env fingerprint the study's runs share, where they share one (None otherwise)."""
+    env = by_value(_runs(data, data.spec.algos, data.scenarios), "env")
+    return next(iter(env)) if len(env) == 1 else None
+
+
 def code_lines(data: StudyData) -> list[str]:
     """The report's account of the code behind the study: a table of fingerprints and commits per
     policy, and what it means for the verdicts."""
@@ -122,7 +128,7 @@ def code_lines(data: StudyData) -> list[str]:
             )
     reason = different_code(data, data.spec.algos, data.scenarios)
     if reason is None:
-        env_value = next(iter(by_value(runs, "env")), None)
+        env_value = shared_env_fingerprint(data)
         lines.append(
             f"- All {len(runs)} runs share one env fingerprint (`{env_value}`) and each algorithm's runs one trainer "
             "fingerprint: the verdicts below compare runs of one code."
@@ -148,7 +154,7 @@ def _values(groups: dict[str | None, list[Key]]) -> str:
 
 
 def commits(provenances: Iterable[Provenance]) -> str:
-    """The commits the runs were trained at, with how many runs each where there are several."""
+    """The commit the runs were trained at, or each of several with how many runs it trained."""
     counts: dict[str, int] = {}
     for prov in provenances:
         counts[prov.commit_label] = counts.get(prov.commit_label, 0) + 1

@@ -73,7 +73,8 @@ class World:
         """Wall-clock seconds spent inside PyBullet's stepSimulation: the honest denominator of
         the environment's overhead (spotbench.envs.benchmark)."""
         self.chip_time = 0.0
-        """Wall-clock seconds spent in the servo chip's updates (getJointStates and the chip's loop)."""
+        """Wall-clock seconds spent in the servo chip's updates (getJointStates and the chip's loop)
+        and in handing its drive to PyBullet (one setJointMotorControlArray per physics step)."""
 
     @property
     def last_torque(self) -> np.ndarray:
@@ -205,15 +206,15 @@ class World:
         energy = physics = chip = 0.0
         drive = servos.drive
         for _ in range(substeps):
+            t0 = clock()
             if servos.due():
-                t0 = clock()
                 drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
-                chip += clock() - t0
                 energy += servos.power * hold
             set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
-            t0 = clock()
+            t1 = clock()
             step(physicsClientId=c)
-            physics += clock() - t0
+            physics += clock() - t1
+            chip += t1 - t0
             servos.tick()
         self.physics_time += physics
         self.chip_time += chip
