@@ -20,9 +20,10 @@ SMOKE = {
     "scripts/ablation.py": ["--algo", "ppo", "--smoke"],
     "scripts/exploration_noise.py": ["--smoke"],
     "scripts/learning_check.py": ["--smoke"],
+    "scripts/readme_verdict.py": ["--smoke"],
     "scripts/sac_diagnostics.py": ["--smoke"],
 }
-SLOW = {"benchmarks/sac_speed.py"}
+SLOW = {"benchmarks/sac_speed.py", "scripts/readme_verdict.py"}
 """Over ~20 s on a busy 2-core machine."""
 
 

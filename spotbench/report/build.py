@@ -735,7 +735,7 @@ def summary(data: StudyData, rows: Sequence[Sequence[str]]) -> list[str]:
         "",
         f"Verdicts at {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}), "
         f"{_runs_per_cell(data)}, trained at {'commits' if ', ' in trained else 'commit'} {trained}, {code}; made "
-        "by `spotbench report STUDY_DIR`. The claims table at the end gives the probabilities of improvement behind "
+        "by `spotbench report STUDY_DIR`. The report's claims table gives the probabilities of improvement behind "
         "each verdict and whether a larger budget could change it.",
         "",
     ]
