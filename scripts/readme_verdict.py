@@ -19,6 +19,8 @@ from pathlib import Path
 
 from spotbench.fileio import atomic_write_text
 from spotbench.report.build import write_report
+from spotbench.study.share import is_exported
+from spotbench.train.rundir import RunDir
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = Path("docs/verdict-study")
@@ -59,12 +61,13 @@ def updated(readme: str, report: str) -> str:
     return readme
 
 
-def _unshared(folder: str, names: list[str]) -> set[str]:
-    """What a copy of the study leaves out: runs still training, and what the study never shares."""
-    status = Path(folder) / "status.json"
-    if status.exists() and '"finished"' not in status.read_text():
+def _unfinished(folder: str, names: list[str]) -> set[str]:
+    """What a copy of the study leaves out: every run not yet finished and exported (a finished
+    run holds only what the study shares; spotbench.study.share prunes the rest)."""
+    run = RunDir(Path(folder))
+    if run.status.is_file() and not (run.state() == "finished" and is_exported(run.path)):
         return set(names)
-    return {n for n in names if n in ("report", "checkpoint", "snapshots") or n.endswith((".zip", ".pkl", ".lock"))}
+    return set()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         # The report is built from a copy of the study's finished runs, so that nothing is written
         # into the study (a run may be training in it) and the README shows what can be committed.
         study = Path(tmp) / STUDY
-        shutil.copytree(ROOT / STUDY, study, ignore=_unshared)
+        shutil.copytree(ROOT / STUDY, study, ignore=_unfinished)
         report = write_report(study).read_text().replace(f"{study}/", f"{STUDY}/")
         readme_path = ROOT / "README.md"
         if args.smoke:

@@ -45,8 +45,9 @@ class SimWorld(Protocol):
     physics_time: float
     """Wall-clock seconds spent inside the engine's own step (the physics share's numerator)."""
     chip_time: float
-    """Wall-clock seconds spent in the servo chip's updates: reading the joints, the chip's loop
-    (spotbench.sim.servo, the same code in every engine) and handing its drive to the engine."""
+    """Wall-clock seconds of the world's step loop outside the engine's step: the servo chip's
+    updates (reading the joints, the chip's loop, spotbench.sim.servo, the same code in every
+    engine) and handing its drive to the engine."""
 
     @property
     def last_torque(self) -> np.ndarray: ...

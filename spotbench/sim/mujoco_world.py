@@ -218,8 +218,8 @@ class MujocoWorld:
         self.physics_time = 0.0
         """Wall-clock seconds spent inside MuJoCo (mj_step, and the mj_forward that reads the state)."""
         self.chip_time = 0.0
-        """Wall-clock seconds spent in the servo chip's updates (reading the joints, the chip's loop,
-        writing the actuators' controls)."""
+        """Wall-clock seconds of the step loop outside mj_step: the servo chip's updates (reading the
+        joints, the chip's loop, writing the actuators' controls)."""
         mujoco.mj_forward(m, d)
         if gui:
             self._open_viewer()
@@ -371,20 +371,22 @@ class MujocoWorld:
         energy = physics = chip = 0.0
         done = 0
         step, clock = mujoco.mj_step, time.perf_counter
+        t0 = clock()
         while done < substeps:
             if servos.due():
-                t0 = clock()
                 drive = servos.update_from_states(zip(d.qpos[qadr].tolist(), d.qvel[dadr].tolist()))
                 d.ctrl[:] = drive
                 d.ctrl /= servos.stall_torque
-                chip += clock() - t0
                 energy += servos.power * hold
             n = min(servos.steps_to_update(), substeps - done)
-            t0 = clock()
+            t1 = clock()
             step(m, d, n)
-            physics += clock() - t0
+            t2 = clock()
+            chip += t1 - t0
+            physics += t2 - t1
             servos.tick(n)
             done += n
+            t0 = t2  # one clock reading ends the physics steps and starts the next chip interval
         self.physics_time += physics
         self.chip_time += chip
         return energy

@@ -73,8 +73,9 @@ class World:
         """Wall-clock seconds spent inside PyBullet's stepSimulation: the honest denominator of
         the environment's overhead (spotbench.envs.benchmark)."""
         self.chip_time = 0.0
-        """Wall-clock seconds spent in the servo chip's updates (getJointStates and the chip's loop)
-        and in handing its drive to PyBullet (one setJointMotorControlArray per physics step)."""
+        """Wall-clock seconds of the step loop outside stepSimulation: the servo chip's updates
+        (getJointStates and the chip's loop) and handing its drive to PyBullet (one
+        setJointMotorControlArray per physics step)."""
 
     @property
     def last_torque(self) -> np.ndarray:
@@ -205,17 +206,19 @@ class World:
         hold = servos.update_steps * self.physics.dt
         energy = physics = chip = 0.0
         drive = servos.drive
+        t0 = clock()
         for _ in range(substeps):
-            t0 = clock()
             if servos.due():
                 drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
                 energy += servos.power * hold
             set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
             t1 = clock()
             step(physicsClientId=c)
-            physics += clock() - t1
+            t2 = clock()
             chip += t1 - t0
+            physics += t2 - t1
             servos.tick()
+            t0 = t2  # one clock reading ends the physics step and starts the next chip interval
         self.physics_time += physics
         self.chip_time += chip
         return energy
