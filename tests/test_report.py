@@ -16,8 +16,10 @@ import pytest
 
 from spotbench.cli import main
 from spotbench.errors import UsageError
-from spotbench.report.build import CLAIMS, claim_row, fmt, verdict, write_report
+from spotbench.report.build import write_report
+from spotbench.report.claims import CLAIMS, claim_row, verdict
 from spotbench.report.data import load_study
+from spotbench.report.markdown import fmt
 
 ALGOS = ("ars", "sac", "ppo")
 CONDITIONS = ("flat-contact-randomized", "flat-contact-nominal", "rough-contact-randomized")
@@ -236,11 +238,11 @@ def test_verdict_logic(intervals, runs, expected):
 def test_claims_are_judged_in_the_right_direction(tmp_path):
     data = load_study(make_study(tmp_path / "five", seeds=5))
     final_return, slip, rough = CLAIMS[0], CLAIMS[1], CLAIMS[5]
-    assert claim_row(data, final_return)[3] == "supported"  # ARS 35+ against 10 and 20
-    assert claim_row(data, slip)[3] == "supported"  # lower is better: SAC's 0.05 beats 0.07 and 0.09
+    assert claim_row(data, final_return).verdict == "supported"  # ARS 35+ against 10 and 20
+    assert claim_row(data, slip).verdict == "supported"  # lower is better: SAC's 0.05 beats 0.07 and 0.09
     row = claim_row(data, rough)  # no rough training: flat-trained policies on rough terrain
-    assert "flat-trained policies evaluated on rough terrain" in row[0] and row[3] == "contradicted"
-    assert "IQM return (Σ eq. 5 reward per episode): ARS -3.00, SAC -28.0, PPO -18.0" in row[2]
+    assert "flat-trained policies evaluated on rough terrain" in row.claim and row.verdict == "contradicted"
+    assert "IQM return (Σ eq. 5 reward per episode): ARS -3.00, SAC -28.0, PPO -18.0" in row.ours
 
 
 def test_the_summary_comes_first_and_gives_the_claims_tables_verdicts(tmp_path):
@@ -416,7 +418,7 @@ def test_runs_of_another_code_get_no_verdict(tmp_path, provenance, reason, accou
     study = make_study(tmp_path / "study", seeds=5, provenance=provenance)
     data = load_study(study)
     for claim in CLAIMS:
-        assert claim_row(data, claim)[3] == f"no verdict: not one code ({reason})"
+        assert claim_row(data, claim).verdict == f"no verdict: not one code ({reason})"
     text = _report(study)
     assert account in text
     assert f"Not one code ({reason}): comparisons across those runs get no verdict." in text
@@ -435,7 +437,7 @@ def test_one_code_is_said_and_commits_are_listed_without_blocking_verdicts(tmp_p
     assert "| PPO | 5 | `eeeeeeeeeeeeeeee` | `ppoppoppoppoppo` | `fedcba9876` with uncommitted changes |" in text
     assert "| ARS | 5 | `eeeeeeeeeeeeeeee` | `arsarsarsarsars` | `0123456789` |" in text
     assert "| open-loop gait | 1 | `eeeeeeeeeeeeeeee` | — (no training) | `0123456789` |" in text
-    assert claim_row(load_study(study), CLAIMS[0])[3] == "supported"
+    assert claim_row(load_study(study), CLAIMS[0]).verdict == "supported"
 
 
 def test_the_budget_says_which_algorithms_were_still_improving(tmp_path):
@@ -454,7 +456,7 @@ def test_the_budget_says_which_algorithms_were_still_improving(tmp_path):
     assert "| SAC | flat-contact | 5 | 30,000 | 10.1 ± 0.294 | still improving |" in text  # the curves end at 30 k
     assert "| PPO | flat-contact | 5 |" in text and "| declining |" in text
     row = claim_row(load_study(study), CLAIMS[0])
-    assert row[4] == "could change: SAC still improving (flat-contact), PPO declining (flat-contact)"
+    assert row.budget == "could change: SAC still improving (flat-contact), PPO declining (flat-contact)"
 
 
 def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
@@ -467,10 +469,10 @@ def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
         return s
 
     data = load_study(make_study(tmp_path / "study", seeds=5, summary=summary))
-    assert claim_row(data, CLAIMS[0])[3] == (
+    assert claim_row(data, CLAIMS[0]).verdict == (
         "contradicted; decided by ARS seed 3 (flat-contact): without it, not resolved at this budget and seed count"
     )
-    assert claim_row(data, CLAIMS[1])[3] == "supported"  # slip: SAC lowest in every seed, whichever is dropped
+    assert claim_row(data, CLAIMS[1]).verdict == "supported"  # slip: SAC lowest in every seed, whichever is dropped
 
 
 def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
