@@ -213,12 +213,12 @@ class ClaimRow:
     """The claim's text, with a note when the study judged it on a stand-in scope."""
     paper: str
     ours: str
-    """Our IQM per algorithm and the open-loop gait's value, on the claim's metric."""
+    """Our IQM per algorithm and the open-loop gait's value on the claim's metric, or 'not in this study'."""
     probabilities: tuple[str, ...]
     """P(best better than each other algorithm) with its 95 % CI."""
     verdict: str
     budget: str
-    """Whether a larger budget could change the verdict ('' when nothing was still moving)."""
+    """Whether a larger budget could change the verdict (budget_note's cell; '' when the claim is not tested)."""
 
     def cells(self) -> list[str]:
         """The claims table's row."""

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from spotbench.report.aggregate import Estimate
+if TYPE_CHECKING:
+    from spotbench.report.aggregate import Estimate
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
