@@ -478,11 +478,16 @@ def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
 def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
     text = _report(make_study(tmp_path / "study", seeds=5))
     tables = re.findall(r"(?:^\|.*\n)+", text, flags=re.M)
-    assert len(tables) == 8  # summary, one code, budget, final performance, per seed, improvement, energy, claims
+    # summary, one code, budget, final performance, per seed (returns, then one per claim), improvement, energy, claims
+    assert len(tables) == 8 + len(CLAIMS)
     for table in tables:
         assert "open-loop gait" in table, table
     assert "| ARS | flat-contact | 35.0 | 36.0 | 37.0 | 38.0 | 39.0 |" in text  # the per-seed table
     assert "| open-loop gait | flat-contact | 30.0 | 30.0 | 30.0 | 30.0 | 30.0 |" in text
+    per_seed = text.split("## Per seed", 1)[1].split("\n## ", 1)[0]
+    slip = per_seed.split("### SAC has the lowest foot slip in all scenarios: foot slip (m/s)\n", 1)[1].split("###")[0]
+    assert "| SAC | flat-contact | 0.0500 | 0.0510 | 0.0520 | 0.0530 | 0.0540 |" in slip  # the verdict's own data
+    assert "| PPO | flat-contact | 0.0900 | 0.0910 | 0.0920 | 0.0930 | 0.0940 |" in slip
     assert (tmp_path / "study" / "report" / "fig_seeds.png").stat().st_size > 10_000
 
 

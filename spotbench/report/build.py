@@ -19,7 +19,18 @@ from spotbench.fileio import atomic_write_text
 from spotbench.report import figures
 from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, references, tasks
 from spotbench.report.budget import trend
-from spotbench.report.claims import CLAIMS, LEAVE_ONE_OUT_SAMPLES, METRICS, MIN_SEEDS_FOR_VERDICT, ClaimRow, claim_row
+from spotbench.report.claims import (
+    CLAIMS,
+    LEAVE_ONE_OUT_SAMPLES,
+    METRICS,
+    MIN_SEEDS_FOR_VERDICT,
+    ClaimRow,
+    Seeded,
+    claim_row,
+    claim_scope,
+    open_loop_value,
+    seeded_scores,
+)
 from spotbench.report.data import StudyData, load_study, own_condition
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability
@@ -198,24 +209,42 @@ def _baseline(data: StudyData, scenario: str) -> float:
 def _per_seed(data: StudyData, out: Path) -> list[str]:
     figures.seed_returns(data, out / "fig_seeds.png", _caption(data))
     lines = [
-        "## Per seed: final return of every run",
+        "## Per seed: every run behind the IQMs",
         "",
-        "Each run's final evaluation return (Σ eq. 5 reward per episode, randomized physics, its training scenario), "
-        "so that an outlying seed is seen, not only the IQM; every supported or contradicted verdict in the claims "
-        "table was recomputed without each run in turn, and says so when one run decides it.",
+        "Each run's value, so that an outlying seed is seen, not only the IQM: first its final evaluation return "
+        "(Σ eq. 5 reward per episode, randomized physics, its training scenario), then, per claim of the paper, the "
+        "values its verdict is computed from. Every supported or contradicted verdict in the claims table was also "
+        "recomputed without each run in turn, and says so when one run decides it.",
         "",
         "![final return per seed](fig_seeds.png)",
         "",
     ]
+    returns = {
+        a: [data.seed_scores(a, sc, own_condition(sc), "return_mean") for sc in data.scenarios] for a in data.spec.algos
+    }
+    gait = [data.open_loop_score(sc, own_condition(sc), "return_mean") for sc in data.scenarios]
+    lines += _seed_table(data, data.scenarios, returns, gait)
+    for claim in CLAIMS:
+        scope = claim_scope(data, claim)
+        gait = [open_loop_value(data, claim, sc, scope) for sc in scope.scenarios]
+        table = _seed_table(data, scope.scenarios, seeded_scores(data, claim, scope), gait)
+        lines += [f"### {claim.text}{scope.note}: {claim.metric.heading}", "", *table]
+    return lines
+
+
+def _seed_table(
+    data: StudyData, scenarios: Sequence[str], seeded: dict[str, Seeded], gait: Sequence[float]
+) -> list[str]:
+    """One row per algorithm and scenario with each seed's value ("—" for a run not in the study),
+    and the open-loop gait's value in every seed's column."""
     seeds = range(data.spec.seeds)
     rows = []
-    for sc in data.scenarios:
-        cond = own_condition(sc)
+    for t, sc in enumerate(scenarios):
         for algo in data.spec.algos:
-            values = dict(data.seed_scores(algo, sc, cond, "return_mean"))
+            values = dict(seeded[algo][t])
             rows.append([algo.upper(), sc, *(fmt(values[k]) if k in values else "—" for k in seeds)])
-        rows.append(["open-loop gait", sc, *([fmt(data.open_loop_score(sc, cond, "return_mean"))] * len(seeds))])
-    return lines + _table(["policy", "scenario", *(f"seed {k}" for k in seeds)], rows)
+        rows.append(["open-loop gait", sc, *([fmt(gait[t])] * len(seeds))])
+    return _table(["policy", "scenario", *(f"seed {k}" for k in seeds)], rows)
 
 
 def _final_performance(data: StudyData, out: Path) -> list[str]:

@@ -117,31 +117,47 @@ Seeded = list[list[tuple[int, float]]]
 """Per scenario of a claim's scope, (seed, score) of each run."""
 
 
-def _claim_tasks(data: StudyData, claim: Claim) -> tuple[Callable[[str], Seeded], list[str], Callable[[str], str], str]:
-    """Per algorithm, its runs' (seed, score) per scenario in the claim's scope; the scenarios; the
-    evaluation condition of each; and a note on the scope."""
+@dataclass(frozen=True)
+class Scope:
+    """Where a claim is judged: the study's scenarios in its scope, the evaluation condition read in
+    each, and a note when the study judged it on a stand-in (flat-trained policies on rough terrain)."""
+
+    scenarios: list[str]
+    condition: Callable[[str], str]
+    note: str
+
+
+def claim_scope(data: StudyData, claim: Claim) -> Scope:
+    """The scenarios and conditions of this study that a claim is judged on."""
     rough = [s for s in data.scenarios if s.startswith("rough")]
+    if claim.scope == "rough" and not rough:
+        flat = [s for s in data.scenarios if s.startswith("flat")]
+        return Scope(flat, cross_condition, " (ours: flat-trained policies evaluated on rough terrain)")
     scenarios = {
         "flat-contact": [s for s in data.scenarios if s == "flat-contact"],
         "all": data.scenarios,
         "rough": rough,
     }[claim.scope]
-    condition: Callable[[str], str] = own_condition
-    note = ""
-    if claim.scope == "rough" and not rough:
-        scenarios, condition, note = (
-            [s for s in data.scenarios if s.startswith("flat")],
-            cross_condition,
-            " (ours: flat-trained policies evaluated on rough terrain)",
-        )
+    return Scope(scenarios, own_condition, "")
+
+
+def seeded_scores(data: StudyData, claim: Claim, scope: Scope) -> dict[str, Seeded]:
+    """Per algorithm, its runs' (seed, score) per scenario of the scope: the data a verdict rests on."""
+
+    def runs(algo: str, scenario: str) -> list[tuple[int, float]]:
+        if claim.metric is CURVE_RETURN:
+            return data.seed_curve_scores(algo, scenario)
+        return data.seed_scores(algo, scenario, scope.condition(scenario), claim.metric.key)
+
+    return {algo: [runs(algo, sc) for sc in scope.scenarios] for algo in data.spec.algos}
+
+
+def open_loop_value(data: StudyData, claim: Claim, scenario: str, scope: Scope) -> float:
+    """The open-loop gait's value on the claim's metric in one scenario of its scope."""
     if claim.metric is CURVE_RETURN:
-        return (lambda algo: [data.seed_curve_scores(algo, sc) for sc in scenarios]), scenarios, condition, note
-    return (
-        (lambda algo: [data.seed_scores(algo, sc, condition(sc), claim.metric.key) for sc in scenarios]),
-        scenarios,
-        condition,
-        note,
-    )
+        curves = [run.curve for (_, s, _), run in sorted(data.runs.items()) if s == scenario and run.curve]
+        return curves[0][0]["baseline_return"] if curves else float("nan")
+    return data.open_loop_score(scenario, scope.condition(scenario), claim.metric.key)
 
 
 def _values(seeded: Seeded) -> list[list[float]]:
@@ -191,15 +207,9 @@ def leave_one_out(
     return f"; fragile: dropping any one of {len(runs)} runs ({describe(runs)}) makes it {becomes}"
 
 
-def _open_loop_values(data: StudyData, claim: Claim, scenarios: Sequence[str], condition: Callable[[str], str]) -> str:
+def _open_loop_values(data: StudyData, claim: Claim, scope: Scope) -> str:
     """The open-loop gait's value on the claim's metric in each scenario of its scope."""
-    values = {}
-    for sc in scenarios:
-        if claim.metric is CURVE_RETURN:
-            curves = [run.curve for (_, s, _), run in sorted(data.runs.items()) if s == sc and run.curve]
-            values[sc] = curves[0][0]["baseline_return"] if curves else float("nan")
-        else:
-            values[sc] = data.open_loop_score(sc, condition(sc), claim.metric.key)
+    values = {sc: open_loop_value(data, claim, sc, scope) for sc in scope.scenarios}
     if len(values) == 1:
         return f"open-loop gait {fmt(next(iter(values.values())))}"
     return "open-loop gait " + ", ".join(f"{fmt(v)} ({sc})" for sc, v in values.items())
@@ -233,8 +243,9 @@ def claim_row(data: StudyData, claim: Claim) -> ClaimRow:
     """Judge one claim: our IQMs and the open-loop gait's value, the probabilities of improvement,
     the verdict (with the runs that decide it, if one run does) and whether a larger budget could
     change it."""
-    runs_of, scenarios, condition, note = _claim_tasks(data, claim)
-    seeded = {a: runs_of(a) for a in data.spec.algos}
+    scope = claim_scope(data, claim)
+    scenarios, note = scope.scenarios, scope.note
+    seeded = seeded_scores(data, claim, scope)
     runs = {a: _values(r) for a, r in seeded.items()}
     others = [a for a in data.spec.algos if a != claim.best]
     if claim.best not in runs or not others or not any(runs[claim.best]):
@@ -244,7 +255,7 @@ def claim_row(data: StudyData, claim: Claim) -> ClaimRow:
     ours = (
         f"IQM {claim.metric.heading}: "
         + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())
-        + f"; {_open_loop_values(data, claim, scenarios, condition)}"
+        + f"; {_open_loop_values(data, claim, scope)}"
     )
     budget = budget_note(data, [claim.best, *others], scenarios)
     reason = different_code(data, [claim.best, *others], scenarios)
