@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -12,8 +13,12 @@ from pathlib import Path
 import pytest
 
 from spotbench.cli import main
+from spotbench.commands.options import duration_s
+from spotbench.interrupt import descendants
 from spotbench.report.build import write_report
-from spotbench.study.runner import run_study
+from spotbench.study.deadline import Deadline
+from spotbench.study.executor import LocalExecutor
+from spotbench.study.runner import run_study, unfinished
 from spotbench.study.spec import make_spec
 
 TINY = {
@@ -100,6 +105,8 @@ def test_killed_study_reruns_to_completion_without_touching_finished_runs(tmp_pa
         (["study", "--algos", "dqn", "--out", "x"], "--algos: invalid choice: 'dqn'"),
         (["study", "--seeds", "0", "--out", "x"], "--seeds: '0' is not a positive whole number"),
         (["study", "--terrains", "lava", "--out", "x"], "--terrains: invalid choice: 'lava'"),
+        (["study", "--stop-after", "1.5h", "--out", "x"], "--stop-after: '1.5h' is not a duration (e.g. 90m"),
+        (["study", "--stop-after", "2h", "--executor", "ray", "--out", "x"], "works with the local executor only"),
         (["report", "nowhere"], "not a study directory"),
     ],
 )
@@ -116,6 +123,49 @@ def test_a_study_directory_keeps_its_spec(tmp_path):
     run_study(spec, tmp_path / "s", progress=False)
     with pytest.raises(Exception, match="different spec"):
         run_study(make_spec("quick", **dict(TINY, algos=("ppo",), seeds=1, steps=900)), tmp_path / "s", progress=False)
+
+
+# --- a study in stretches: --stop-after ----------------------------------------------------------
+def test_a_deadline_starts_only_the_jobs_that_fit_and_a_rerun_runs_the_rest(tmp_path):
+    spec = make_spec("quick", **dict(TINY, seeds=1))
+    study = tmp_path / "study"
+    only_references = Deadline(time.monotonic() + 600, lambda job: 0.0 if job.algo == "open-loop" else 601.0)
+    run_study(spec, study, executor=LocalExecutor(2, only_references), progress=False)
+    assert {(job.algo, job.seed) for job in unfinished(spec, study)} == {("ars", 0), ("ppo", 0)}
+    assert not (study / "runs").exists()  # no run that did not fit was started
+    assert (study / "open-loop" / "flat-contact" / "eval" / "flat-contact-randomized.json").is_file()
+    run_study(spec, study, progress=False)
+    assert unfinished(spec, study) == []
+
+
+def test_a_job_running_at_the_deadline_is_stopped_and_left_to_resume(tmp_path):
+    spec = make_spec("quick", **dict(TINY, algos=("ars",), seeds=1, steps=200_000))  # minutes of training
+    study = tmp_path / "study"
+    underestimated = Deadline(time.monotonic() + 5, lambda job: 0.0)  # everything "fits"
+    run_study(spec, study, executor=LocalExecutor(1, underestimated), progress=False)
+    run = study / "runs" / "ars" / "flat-contact" / "seed0"
+    assert json.loads((run / "status.json").read_text())["state"] != "finished"
+    assert [(job.algo, job.seed) for job in unfinished(spec, study)] == [("ars", 0)]
+    left = descendants([os.getpid()])
+    for _ in range(100):  # a SIGKILLed process takes a moment to leave the process table
+        left = [pid for pid in left if Path(f"/proc/{pid}").exists()]
+        if not left:
+            break
+        time.sleep(0.1)
+    assert left == []  # the pool's worker and the run's environment processes are gone
+
+
+def test_stop_after_on_the_command_line_says_what_is_left(tmp_path, capsys):
+    args = ["study", "--out", str(tmp_path / "s"), "--no-progress", "--no-report", "--stop-after", "0s"]
+    args += ["--algos", "ars", "--terrains", "flat", "--sensing", "contact", "--seeds", "1", "--steps", "800"]
+    assert main(args) == 0
+    assert "study stopped (--stop-after): 2 jobs left in" in capsys.readouterr().out  # a reference and a run
+    assert (tmp_path / "s" / "study.json").is_file() and not (tmp_path / "s" / "runs").exists()
+
+
+@pytest.mark.parametrize("text,seconds", [("90m", 5400), ("2h", 7200), ("1h30m", 5400), ("45s", 45), ("3600", 3600)])
+def test_durations_are_written_as_people_write_them(text, seconds):
+    assert duration_s(text) == seconds
 
 
 # --- the verdict preset, part of a study now, shareable runs, restarts ---------------------------

@@ -73,3 +73,18 @@ def positive_float(text: str) -> float:
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
     return value
+
+
+_DURATION = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?")
+
+
+def duration_s(text: str) -> float:
+    """A length of time in seconds, as people write one: 90m, 2h, 1h30m, 45s, or plain seconds (3600)."""
+    text = text.strip()
+    if text.isdigit():
+        return float(text)
+    match = _DURATION.fullmatch(text)
+    if text and match is not None:
+        hours, minutes, seconds = (int(g or 0) for g in match.groups())
+        return float(3600 * hours + 60 * minutes + seconds)
+    raise argparse.ArgumentTypeError(f"{text!r} is not a duration (e.g. 90m, 2h, 1h30m, 45s)")

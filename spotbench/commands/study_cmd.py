@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from spotbench.commands.options import positive_int, step_count
+from spotbench.commands.options import duration_s, positive_int, step_count
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS
 from spotbench.sim.config import ENGINES
@@ -88,6 +88,15 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="cluster sizes for the dry run's wall time (default 16 64 256)",
     )
+    p.add_argument(
+        "--stop-after",
+        type=duration_s,
+        metavar="DURATION",
+        help=(
+            "stop in this long (e.g. 90m, 2h, 1h30m): start only the jobs whose estimated time fits, stop any still "
+            "running at the end (it resumes from its checkpoint); rerun the same command to continue"
+        ),
+    )
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_study_cmd)
@@ -103,7 +112,7 @@ def register_report(sub: argparse._SubParsersAction) -> None:
 
 def run_study_cmd(args: argparse.Namespace) -> int:
     from spotbench.report.build import write_report
-    from spotbench.study.runner import run_study
+    from spotbench.study.runner import run_study, unfinished
     from spotbench.study.spec import make_spec
     from spotbench.train.device import resolve_device
 
@@ -132,8 +141,23 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         from spotbench.study.ray_executor import RayExecutor
 
         executor = RayExecutor(args.ray_address)
-    study = run_study(spec, args.out, executor=executor, progress=not args.no_progress, device=device, only=args.only)
-    print(f"study finished: {study}")
+    study = run_study(
+        spec,
+        args.out,
+        executor=executor,
+        progress=not args.no_progress,
+        device=device,
+        only=args.only,
+        stop_after_s=args.stop_after,
+    )
+    left = unfinished(spec, study, args.only) if args.stop_after is not None else []
+    if left:
+        print(
+            f"study stopped (--stop-after): {len(left)} job{'s' if len(left) != 1 else ''} left in {study}; "
+            "run the same command to continue"
+        )
+    else:
+        print(f"study finished: {study}")
     if not args.no_report:
         print(f"report: {write_report(study)}")
     return 0

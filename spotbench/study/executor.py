@@ -15,6 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Protocol
 
 from spotbench.interrupt import kill_tree
+from spotbench.study.deadline import Deadline
 from spotbench.study.jobs import Job, execute_job
 
 
@@ -45,16 +46,20 @@ def _pool_job(job: Job) -> str:
 
 
 class LocalExecutor:
-    """Jobs in a pool of local processes. Interrupted (Ctrl-C, or any BaseException that is not
-    an Exception), it cancels the jobs not started and kills its workers and every process they
-    started, at once: every job is idempotent and every file written atomically, so a rerun
-    resumes each interrupted run from its last checkpoint."""
+    """Jobs in a pool of local processes, `parallel` at a time, started in order. Interrupted
+    (Ctrl-C, or any BaseException that is not an Exception), it kills its workers and every
+    process they started, at once: every job is idempotent and every file written atomically, so
+    a rerun resumes each interrupted run from its last checkpoint. With a `deadline`
+    (study/deadline.py) it starts only the jobs that fit in the time left and stops the running
+    ones at the deadline the same way, then returns. A job that fails does not stop the others:
+    the first failure is raised once every other job has run."""
 
-    def __init__(self, parallel: int) -> None:
+    def __init__(self, parallel: int, deadline: Deadline | None = None) -> None:
         self.parallel = max(1, parallel)
+        self.deadline = deadline
 
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
-        if self.parallel == 1:
+        if self.parallel == 1 and self.deadline is None:
             for job in jobs:
                 on_done(job, execute_job(job))
             return
@@ -63,20 +68,38 @@ class LocalExecutor:
         pool = ProcessPoolExecutor(
             self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent
         )
+        waiting, pending = list(jobs), {}
+        failure: Exception | None = None
         try:
-            pending = {pool.submit(_pool_job, job): job for job in jobs}
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            while True:
+                while waiting and len(pending) < self.parallel:
+                    job = waiting.pop(0)
+                    if self.deadline is None or self.deadline.fits(job):
+                        pending[pool.submit(_pool_job, job)] = job
+                if not pending:
+                    break
+                timeout = None if self.deadline is None else self.deadline.remaining_s()
+                done, _ = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
+                if not done:  # the deadline: what runs now resumes from its checkpoint next time
+                    _stop(pool)
+                    return
                 for future in done:
                     job = pending.pop(future)
-                    on_done(job, future.result())
-        except Exception:
-            pool.shutdown(wait=True)  # the jobs already queued still run, as before
-            raise
+                    try:
+                        on_done(job, future.result())
+                    except Exception as exc:
+                        failure = failure or exc
         except BaseException:
-            workers = list(getattr(pool, "_processes", None) or {})
-            pool.shutdown(wait=False, cancel_futures=True)
-            kill_tree(workers)
-            pool.shutdown(wait=True)
+            _stop(pool)
             raise
         pool.shutdown(wait=True)
+        if failure is not None:
+            raise failure
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started; kill the workers and every process they started."""
+    workers = list(getattr(pool, "_processes", None) or {})
+    pool.shutdown(wait=False, cancel_futures=True)
+    kill_tree(workers)
+    pool.shutdown(wait=True)

@@ -13,8 +13,9 @@ from pathlib import Path
 from spotbench.errors import UsageError
 from spotbench.fileio import write_json
 from spotbench.scenarios import parse_scenario
+from spotbench.study.deadline import deadline_in
 from spotbench.study.executor import Executor, LocalExecutor
-from spotbench.study.jobs import Job, conditions_for
+from spotbench.study.jobs import Job, conditions_for, is_done
 from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
 from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
@@ -142,12 +143,16 @@ def run_study(
     progress: bool = True,
     device: str = "cpu",
     only: Sequence[str] | None = None,
+    stop_after_s: float | None = None,
 ) -> Path:
     """Run (or continue) a study, every run on `device`; with `only`, just the runs of those
-    algorithms (and the open-loop references), the rest left for a later call. A study directory
-    keeps its first spec."""
+    algorithms (and the open-loop references), the rest left for a later call; with
+    `stop_after_s`, only what fits in that many seconds (study/deadline.py; `unfinished` says
+    what is left). A study directory keeps its first spec."""
     study_dir = Path(study_dir)
     check_only(spec, only)
+    if stop_after_s is not None and executor is not None:
+        raise UsageError("--stop-after works with the local executor only (a cluster's jobs outlive this process)")
     if not check_spec(spec, study_dir):
         write_json(study_dir / SPEC_FILE, spec.as_dict())
     if spec.shareable:
@@ -157,7 +162,8 @@ def run_study(
     if warning is not None:
         print(f"spotbench: {warning}", file=sys.stderr)
     cores = os.cpu_count() or 1
-    executor = executor or LocalExecutor(local_parallel(spec))
+    deadline = None if stop_after_s is None else deadline_in(stop_after_s)
+    executor = executor or LocalExecutor(local_parallel(spec), deadline)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -178,3 +184,8 @@ def run_study(
             bar.close()
     record_session(study_dir, time.time() - start, cores)
     return study_dir
+
+
+def unfinished(spec: StudySpec, study_dir: Path, only: Sequence[str] | None = None) -> list[Job]:
+    """The study's jobs (those of `only`, when given) that are not done."""
+    return [job for job in select(plan(spec, study_dir), only) if not is_done(job)]
