@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -11,14 +14,16 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import alive
 
 from spotbench.cli import main
 from spotbench.commands.options import duration_s
+from spotbench.errors import UsageError
 from spotbench.interrupt import descendants
 from spotbench.report.build import write_report
-from spotbench.study.deadline import Deadline
+from spotbench.study.deadline import Deadline, estimated_s, left_to_train
 from spotbench.study.executor import LocalExecutor
-from spotbench.study.runner import run_study, unfinished
+from spotbench.study.runner import plan, run_study, unfinished
 from spotbench.study.spec import make_spec
 
 TINY = {
@@ -138,34 +143,81 @@ def test_a_deadline_starts_only_the_jobs_that_fit_and_a_rerun_runs_the_rest(tmp_
     assert unfinished(spec, study) == []
 
 
+def _references_only(spec, study: Path) -> None:
+    """The study's open-loop references, so that a test's deadline covers only its training runs."""
+    references = Deadline(time.monotonic() + 600, lambda job: 0.0 if job.algo == "open-loop" else math.inf)
+    run_study(spec, study, executor=LocalExecutor(1, references), progress=False)
+
+
+def _gone(before: list[int]) -> list[int]:
+    """This process's descendants that were not there `before` and are still alive, after a moment
+    for SIGKILLed ones to leave the process table."""
+    left: list[int] = []
+    for _ in range(100):
+        left = alive([pid for pid in descendants([os.getpid()]) if pid not in before])
+        if not left:
+            break
+        time.sleep(0.1)
+    return left
+
+
 def test_a_job_running_at_the_deadline_is_stopped_and_left_to_resume(tmp_path):
     spec = make_spec("quick", **dict(TINY, algos=("ars",), seeds=1, steps=200_000))  # minutes of training
     study = tmp_path / "study"
+    _references_only(spec, study)
+    before = descendants([os.getpid()])
     underestimated = Deadline(time.monotonic() + 5, lambda job: 0.0)  # everything "fits"
     run_study(spec, study, executor=LocalExecutor(1, underestimated), progress=False)
     run = study / "runs" / "ars" / "flat-contact" / "seed0"
     assert json.loads((run / "status.json").read_text())["state"] != "finished"
     assert [(job.algo, job.seed) for job in unfinished(spec, study)] == [("ars", 0)]
-    left = descendants([os.getpid()])
-    for _ in range(100):  # a SIGKILLed process takes a moment to leave the process table
-        left = [pid for pid in left if Path(f"/proc/{pid}").exists()]
-        if not left:
-            break
-        time.sleep(0.1)
-    assert left == []  # the pool's worker and the run's environment processes are gone
+    assert _gone(before) == []  # the pool's worker and the run's environment processes
+
+
+def test_a_failed_job_is_raised_even_when_the_deadline_stops_the_others(tmp_path):
+    spec = make_spec("quick", **dict(TINY, seeds=1, steps=200_000))
+    study = tmp_path / "study"
+    _references_only(spec, study)
+    ars, ppo = [job for job in plan(spec, study) if job.algo != "open-loop"]
+    broken = dataclasses.replace(ppo, hyperparams={"no_such_parameter": 1})
+    finished: list[str] = []
+    with pytest.raises(UsageError, match="no_such_parameter"):
+        LocalExecutor(2, Deadline(time.monotonic() + 5, lambda job: 0.0)).run(
+            [ars, broken], lambda job, message: finished.append(job.label)
+        )
+    assert finished == []  # the broken job failed, the long one was stopped at the deadline
+
+
+def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
+    spec = make_spec("quick", **dict(TINY, algos=("sac",), seeds=1, steps=300_000))
+    (job,) = [job for job in plan(spec, tmp_path / "study") if job.algo == "sac"]
+    whole = estimated_s(job)
+    (job.out_dir / "checkpoint").mkdir(parents=True)
+    (job.out_dir / "checkpoint" / "state.json").write_text(json.dumps({"env_steps": 225_000, "wall_s": 1.0}))
+    assert left_to_train(job).steps == 75_000
+    assert estimated_s(job) < 0.3 * whole  # a quarter of the training left
 
 
 def test_stop_after_on_the_command_line_says_what_is_left(tmp_path, capsys):
-    args = ["study", "--out", str(tmp_path / "s"), "--no-progress", "--no-report", "--stop-after", "0s"]
-    args += ["--algos", "ars", "--terrains", "flat", "--sensing", "contact", "--seeds", "1", "--steps", "800"]
+    args = ["study", "--out", str(tmp_path / "s"), "--no-progress", "--no-report", "--stop-after", "1s"]
+    args += ["--algos", "ars", "--terrains", "flat", "--sensing", "contact", "--seeds", "1", "--steps", "300k"]
     assert main(args) == 0
-    assert "study stopped (--stop-after): 2 jobs left in" in capsys.readouterr().out  # a reference and a run
+    out, err = capsys.readouterr()
+    assert "2 jobs are estimated to take longer than --stop-after 1 s (the longest, ars flat-contact seed 0:" in err
+    assert "study stopped (--stop-after): 2 jobs left in" in out
+    assert "(open-loop flat-contact, ars flat-contact seed 0); run the same command to continue" in out
     assert (tmp_path / "s" / "study.json").is_file() and not (tmp_path / "s" / "runs").exists()
 
 
 @pytest.mark.parametrize("text,seconds", [("90m", 5400), ("2h", 7200), ("1h30m", 5400), ("45s", 45), ("3600", 3600)])
 def test_durations_are_written_as_people_write_them(text, seconds):
     assert duration_s(text) == seconds
+
+
+@pytest.mark.parametrize("text", ["1.5h", "2x", "", "h", "²", "٣h", "-5m"])
+def test_what_is_not_a_duration_is_refused(text):
+    with pytest.raises(argparse.ArgumentTypeError, match="is not a duration"):
+        duration_s(text)
 
 
 # --- the verdict preset, part of a study now, shareable runs, restarts ---------------------------

@@ -75,13 +75,13 @@ def positive_float(text: str) -> float:
     return value
 
 
-_DURATION = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?")
+_DURATION = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?", re.ASCII)
 
 
 def duration_s(text: str) -> float:
     """A length of time in seconds, as people write one: 90m, 2h, 1h30m, 45s, or plain seconds (3600)."""
     text = text.strip()
-    if text.isdigit():
+    if text.isascii() and text.isdigit():
         return float(text)
     match = _DURATION.fullmatch(text)
     if text and match is not None:

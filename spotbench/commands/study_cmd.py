@@ -112,7 +112,7 @@ def register_report(sub: argparse._SubParsersAction) -> None:
 
 def run_study_cmd(args: argparse.Namespace) -> int:
     from spotbench.report.build import write_report
-    from spotbench.study.runner import run_study, unfinished
+    from spotbench.study.runner import STOP_AFTER_LOCAL_ONLY, run_study, unfinished
     from spotbench.study.spec import make_spec
     from spotbench.train.device import resolve_device
 
@@ -130,6 +130,10 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         raise UsageError("--ray-address needs --executor ray")
     if args.cluster_cpus is not None and (not args.dry_run or min(args.cluster_cpus) < 1):
         raise UsageError("--cluster-cpus takes positive numbers, with --dry-run")
+    if args.stop_after is not None and args.dry_run:
+        raise UsageError("--stop-after limits a study that runs; a dry run starts nothing")
+    if args.stop_after is not None and args.executor != "local":
+        raise UsageError(STOP_AFTER_LOCAL_ONLY)
     # The local pool runs here, so the device is checked here; a Ray job's device is checked on
     # the node that runs it, and the cluster's GPUs by the executor.
     device = resolve_device(args.device) if args.executor == "local" else args.device
@@ -153,8 +157,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     left = unfinished(spec, study, args.only) if args.stop_after is not None else []
     if left:
         print(
-            f"study stopped (--stop-after): {len(left)} job{'s' if len(left) != 1 else ''} left in {study}; "
-            "run the same command to continue"
+            f"study stopped (--stop-after): {len(left)} job{'s' if len(left) != 1 else ''} left in {study} "
+            f"({', '.join(job.label for job in left)}); run the same command to continue"
         )
     else:
         print(f"study finished: {study}")

@@ -1,15 +1,18 @@
 """`spotbench study --stop-after DURATION`: a study run in stretches (a working day, a lease on a
 spot machine, a shared workstation's evening) that ends on time and loses nothing it finished.
 
-Within the stretch the local executor starts a job only when its estimated wall time (the dry
-run's, study/estimate.py, for a whole run even when it resumes from a checkpoint) fits in what is
-left; a job that no longer fits waits for the next stretch. A job still running at the deadline
-(its estimate was short: the rates are measured one job alone) is stopped as Ctrl-C stops it and
-resumes from its last checkpoint when the same command runs again.
+Within the stretch the local executor starts a job only when its estimated wall time fits in what
+is left: the dry run's estimate (study/estimate.py), for the env steps a run still has to train
+when it resumes from a checkpoint. A job that no longer fits waits for the next stretch, so a
+stretch ends with finished runs (what a shareable study commits) rather than many half-trained
+ones. A job still running at the deadline (estimates are of one job alone, and a loaded machine
+is slower) is stopped as Ctrl-C stops it and resumes from its last checkpoint next time.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,9 +36,23 @@ class Deadline:
         return is_done(job) or self.cost_s(job) <= self.remaining_s()
 
 
-def deadline_in(seconds: float) -> Deadline:
-    """A deadline `seconds` from now, jobs costed by the dry run's rates."""
+def left_to_train(job: Job) -> Job:
+    """The job as far as cost goes: a run with a checkpoint has only its remaining env steps left
+    (an unreadable checkpoint counts as none: the run starts again)."""
+    try:
+        done = int(json.loads((job.out_dir / "checkpoint" / "state.json").read_text())["env_steps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return job
+    return dataclasses.replace(job, steps=max(0, job.steps - done))
+
+
+def estimated_s(job: Job) -> float:
+    """The dry run's wall-time estimate for what the job has left to do."""
     from spotbench.study.estimate import job_cost, load_rates
 
-    rates = load_rates()
-    return Deadline(time.monotonic() + seconds, lambda job: job_cost(job, rates).wall_s)
+    return job_cost(left_to_train(job), load_rates()).wall_s
+
+
+def deadline_in(seconds: float) -> Deadline:
+    """A deadline `seconds` from now, jobs costed by `estimated_s`."""
+    return Deadline(time.monotonic() + seconds, estimated_s)

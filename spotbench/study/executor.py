@@ -11,7 +11,7 @@ import ctypes
 import os
 import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol
 
 from spotbench.interrupt import kill_tree
@@ -21,7 +21,8 @@ from spotbench.study.jobs import Job, execute_job
 
 class Executor(Protocol):
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
-        """Execute every job; call on_done(job, message) as each completes. Raise if one fails."""
+        """Execute the jobs; call on_done(job, message) as each completes; raise if one fails. Every
+        job runs unless the executor has a deadline (LocalExecutor's), which may leave some for later."""
 
 
 def _die_with_parent() -> None:
@@ -51,25 +52,40 @@ class LocalExecutor:
     process they started, at once: every job is idempotent and every file written atomically, so
     a rerun resumes each interrupted run from its last checkpoint. With a `deadline`
     (study/deadline.py) it starts only the jobs that fit in the time left and stops the running
-    ones at the deadline the same way, then returns. A job that fails does not stop the others:
-    the first failure is raised once every other job has run."""
+    ones at the deadline the same way. A job that fails does not stop the others: the first
+    failure is raised once the rest have run (or the deadline has come)."""
 
     def __init__(self, parallel: int, deadline: Deadline | None = None) -> None:
         self.parallel = max(1, parallel)
         self.deadline = deadline
 
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
+        failures: list[Exception] = []
         if self.parallel == 1 and self.deadline is None:
             for job in jobs:
-                on_done(job, execute_job(job))
-            return
+                try:
+                    on_done(job, execute_job(job))
+                except Exception as exc:
+                    failures.append(exc)
+        else:
+            self._pool(jobs, on_done, failures)
+        if failures:
+            raise failures[0]
+
+    def _pool(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None], failures: list[Exception]) -> None:
         import multiprocessing
 
         pool = ProcessPoolExecutor(
             self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent
         )
         waiting, pending = list(jobs), {}
-        failure: Exception | None = None
+
+        def report(future: Future, job: Job) -> None:
+            try:
+                on_done(job, future.result())
+            except Exception as exc:
+                failures.append(exc)
+
         try:
             while True:
                 while waiting and len(pending) < self.parallel:
@@ -82,19 +98,19 @@ class LocalExecutor:
                 done, _ = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
                 if not done:  # the deadline: what runs now resumes from its checkpoint next time
                     _stop(pool)
+                    for future, job in pending.items():  # one may have finished as the deadline came
+                        if future.done() and not future.cancelled() and future.exception() is None:
+                            report(future, job)
                     return
                 for future in done:
-                    job = pending.pop(future)
-                    try:
-                        on_done(job, future.result())
-                    except Exception as exc:
-                        failure = failure or exc
+                    report(future, pending.pop(future))
+        except Exception:
+            pool.shutdown(wait=True)  # not a job's failure: the running jobs finish, no new one starts
+            raise
         except BaseException:
             _stop(pool)
             raise
         pool.shutdown(wait=True)
-        if failure is not None:
-            raise failure
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:

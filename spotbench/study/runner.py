@@ -13,12 +13,15 @@ from pathlib import Path
 from spotbench.errors import UsageError
 from spotbench.fileio import write_json
 from spotbench.scenarios import parse_scenario
-from spotbench.study.deadline import deadline_in
+from spotbench.study.deadline import deadline_in, estimated_s
+from spotbench.study.estimate import duration
 from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.study.jobs import Job, conditions_for, is_done
 from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
 from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
+
+STOP_AFTER_LOCAL_ONLY = "--stop-after works with the local executor only (a cluster's jobs outlive this process)"
 
 
 def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
@@ -152,7 +155,7 @@ def run_study(
     study_dir = Path(study_dir)
     check_only(spec, only)
     if stop_after_s is not None and executor is not None:
-        raise UsageError("--stop-after works with the local executor only (a cluster's jobs outlive this process)")
+        raise UsageError(STOP_AFTER_LOCAL_ONLY)
     if not check_spec(spec, study_dir):
         write_json(study_dir / SPEC_FILE, spec.as_dict())
     if spec.shareable:
@@ -162,7 +165,12 @@ def run_study(
     if warning is not None:
         print(f"spotbench: {warning}", file=sys.stderr)
     cores = os.cpu_count() or 1
-    deadline = None if stop_after_s is None else deadline_in(stop_after_s)
+    deadline = None
+    if stop_after_s is not None:
+        deadline = deadline_in(stop_after_s)
+        too_long = _longer_than(jobs, stop_after_s)
+        if too_long:
+            print(f"spotbench: {too_long}", file=sys.stderr)
     executor = executor or LocalExecutor(local_parallel(spec), deadline)
     bar = None
     if progress:
@@ -182,8 +190,21 @@ def run_study(
     finally:
         if bar is not None:
             bar.close()
-    record_session(study_dir, time.time() - start, cores)
+        record_session(study_dir, time.time() - start, cores)  # a failed or stopped session's time counts too
     return study_dir
+
+
+def _longer_than(jobs: Sequence[Job], seconds: float) -> str | None:
+    """A line naming the jobs that cannot start in a stretch of `seconds` (their estimate is longer), or None."""
+    costs = {job.label: estimated_s(job) for job in jobs if not is_done(job)}
+    too_long = sorted((cost, label) for label, cost in costs.items() if cost > seconds)
+    if not too_long:
+        return None
+    cost, label = too_long[-1]
+    return (
+        f"{len(too_long)} job{'s are' if len(too_long) > 1 else ' is'} estimated to take longer than --stop-after "
+        f"{duration(seconds)} (the longest, {label}: {duration(cost)}) and will not start; give a longer stretch"
+    )
 
 
 def unfinished(spec: StudySpec, study_dir: Path, only: Sequence[str] | None = None) -> list[Job]:
