@@ -264,6 +264,17 @@ def test_the_summary_comes_first_and_gives_the_claims_tables_verdicts(tmp_path):
     assert short[0][3].startswith("supported")
 
 
+def test_the_summary_names_an_algorithm_that_stopped_short_of_the_budget(tmp_path):
+    def curve(algo, seed):  # ARS's curves end at 20,000 of the 30,000 steps, the others' at 30,000
+        return _curve(algo, seed)[: 2 if algo == "ars" else 3]
+
+    summary = _report(make_study(tmp_path / "study", curve=curve)).split("## Summary\n", 1)[1].split("\n## ", 1)[0]
+    assert (
+        "Verdicts at 30,000 env steps per run (the paper trained for 4,000,000; ARS used 20,000, see *Budget* for "
+        "why), 3 runs per cell" in summary
+    )
+
+
 def test_report_imports_neither_torch_nor_pybullet(tmp_path):
     study = make_study(tmp_path / "study", seeds=2)
     code = (

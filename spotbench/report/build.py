@@ -173,7 +173,7 @@ def _budget(data: StudyData, out: Path) -> list[str]:
     rows = []
     for sc in data.scenarios:
         for algo in data.spec.algos:
-            used = _steps_used(data, algo, sc)
+            used = _span(_steps_used(data, algo, [sc]))
             t = trend(data, algo, sc)
             if not t.changes:
                 change = "no data"
@@ -188,16 +188,33 @@ def _budget(data: StudyData, out: Path) -> list[str]:
     return lines + _table(header, rows)
 
 
-def _steps_used(data: StudyData, algo: str, scenario: str) -> str:
-    """The least and most env steps the finished runs of a cell took (their curves' last points)."""
-    used = sorted(
+def _steps_used(data: StudyData, algo: str, scenarios: Sequence[str]) -> list[int]:
+    """The env steps each finished run of the algorithm in these scenarios took (its curve's last point), sorted."""
+    return sorted(
         int(max(r["env_steps"] for r in run.curve))
         for (a, sc, _), run in data.runs.items()
-        if a == algo and sc == scenario and run.curve
+        if a == algo and sc in scenarios and run.curve
     )
-    if not used:
+
+
+def _span(values: Sequence[int]) -> str:
+    """'246,000' or '246,000 to 256,000'; 'no data' for none."""
+    if not values:
         return "no data"
-    return f"{used[0]:,}" if used[0] == used[-1] else f"{used[0]:,} to {used[-1]:,}"
+    return f"{values[0]:,}" if values[0] == values[-1] else f"{values[0]:,} to {values[-1]:,}"
+
+
+def _short_of_budget(data: StudyData) -> str:
+    """'; ARS used 246,000 to 256,000, see *Budget* for why' for the algorithms whose runs stopped more
+    than 5 % short of the budget, so that the summary's budget is the one each algorithm had."""
+    short = []
+    for algo in data.spec.algos:
+        used = _steps_used(data, algo, data.scenarios)
+        if used and used[0] < 0.95 * data.spec.steps:
+            short.append(f"{algo.upper()} used {_span(used)}")
+    if not short:
+        return ""
+    return f"; {', '.join(short)}, see *Budget* for why"
 
 
 def _baseline(data: StudyData, scenario: str) -> float:
@@ -526,7 +543,8 @@ def summary(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
     lines = [
         "## Summary",
         "",
-        f"Verdicts at {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}), "
+        f"Verdicts at {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}"
+        f"{_short_of_budget(data)}), "
         f"{_runs_per_cell(data)}, trained at {'commits' if ', ' in trained else 'commit'} {trained}, {code}; made "
         "by `spotbench report STUDY_DIR`. The report's claims table gives the probabilities of improvement behind "
         "each verdict and whether a larger budget could change it.",
