@@ -275,6 +275,18 @@ def test_the_summary_names_an_algorithm_that_stopped_short_of_the_budget(tmp_pat
     )
 
 
+def test_convergence_is_compared_over_the_env_steps_every_run_reached(tmp_path):
+    def curve(algo, seed):  # ARS's curves end at 20,000 of the 30,000 steps, the others' at 30,000
+        return _curve(algo, seed)[: 2 if algo == "ars" else 3]
+
+    data = load_study(make_study(tmp_path / "study", curve=curve))
+    assert data.curve_end("flat-contact") == 20_000
+    for algo in ALGOS:  # each run's mean over its first two points (10,000 and 20,000 steps), never the third
+        scores = data.seed_curve_scores(algo, "flat-contact")
+        assert [seed for seed, _ in scores] == [0, 1, 2]
+        assert [v for _, v in scores] == pytest.approx([sum(curve(algo, seed)[:2]) / 2 for seed in range(3)])
+
+
 def test_report_imports_neither_torch_nor_pybullet(tmp_path):
     study = make_study(tmp_path / "study", seeds=2)
     code = (

@@ -173,7 +173,7 @@ def _budget(data: StudyData, out: Path) -> list[str]:
     rows = []
     for sc in data.scenarios:
         for algo in data.spec.algos:
-            used = _span(_steps_used(data, algo, [sc]))
+            used = _span(data.steps_used(sc, algo))
             t = trend(data, algo, sc)
             if not t.changes:
                 change = "no data"
@@ -188,15 +188,6 @@ def _budget(data: StudyData, out: Path) -> list[str]:
     return lines + _table(header, rows)
 
 
-def _steps_used(data: StudyData, algo: str, scenarios: Sequence[str]) -> list[int]:
-    """The env steps each finished run of the algorithm in these scenarios took (its curve's last point), sorted."""
-    return sorted(
-        int(max(r["env_steps"] for r in run.curve))
-        for (a, sc, _), run in data.runs.items()
-        if a == algo and sc in scenarios and run.curve
-    )
-
-
 def _span(values: Sequence[int]) -> str:
     """'246,000' or '246,000 to 256,000'; 'no data' for none."""
     if not values:
@@ -209,7 +200,7 @@ def _short_of_budget(data: StudyData) -> str:
     than 5 % short of the budget, so that the summary's budget is the one each algorithm had."""
     short = []
     for algo in data.spec.algos:
-        used = _steps_used(data, algo, data.scenarios)
+        used = sorted(n for sc in data.scenarios for n in data.steps_used(sc, algo))
         if used and used[0] < 0.95 * data.spec.steps:
             short.append(f"{algo.upper()} used {_span(used)}")
     if not short:
@@ -566,7 +557,9 @@ def _claims(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
         "different "
         "scales (the paper gives no reward weights), so orderings are compared, not raw values. Units are those of "
         "the tables "
-        "above; convergence is scored by each run's mean evaluation return over its learning curve.",
+        "above; convergence is scored by each run's mean evaluation return over its learning curve, up to the fewest "
+        "env steps any run of the scenario reached (so that a run that stopped short of the budget is compared over "
+        "the same range).",
         "",
         f"- {budget_statement(data)}",
         "- Leave-one-out: each supported or contradicted verdict was recomputed without each run in turn "

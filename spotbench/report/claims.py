@@ -55,7 +55,8 @@ METRICS = (
 )
 METRIC = {m.key: m for m in METRICS}
 CURVE_RETURN = Metric("curve_return", "mean return over the learning curve", "Σ reward per episode", False)
-"""A run's mean evaluation return over its whole learning curve: how fast it got good."""
+"""A run's mean evaluation return over its learning curve, up to the env steps every run of its
+scenario reached (StudyData.curve_end): how fast it got good."""
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ summary is NaN, which the statistics carry through as "no data" (report/stats.py
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,17 +85,28 @@ class StudyData:
         """The open-loop gait's value (one deterministic policy); NaN when it was not evaluated."""
         return self.open_loop.get(scenario, {}).get(condition, {}).get(metric, float("nan"))
 
-    def curve_scores(self, algo: str, scenario: str) -> list[float]:
-        """Per run, the mean evaluation return over its learning curve (how fast it learned)."""
-        return [v for _, v in self.seed_curve_scores(algo, scenario)]
+    def steps_used(self, scenario: str, algo: str | None = None) -> list[int]:
+        """The env steps each run of the scenario (of `algo`, when given) reached, its curve's last point; sorted."""
+        return sorted(
+            int(max(r["env_steps"] for r in run.curve))
+            for (a, sc, _), run in self.runs.items()
+            if sc == scenario and algo in (None, a) and run.curve
+        )
+
+    def curve_end(self, scenario: str) -> float:
+        """The fewest env steps any run of the scenario reached: the range over which learning
+        curves are compared, since ARS stops short of the budget and PPO past it."""
+        return min(self.steps_used(scenario), default=math.inf)
 
     def seed_curve_scores(self, algo: str, scenario: str) -> list[tuple[int, float]]:
-        """curve_scores() with the seed of each run."""
-        out = []
+        """Per run (with its seed), the mean evaluation return over its learning curve up to
+        curve_end(scenario): how fast it learned, over the same range of env steps for every run."""
+        end, out = self.curve_end(scenario), []
         for seed in range(self.spec.seeds):
             run = self.runs.get((algo, scenario, seed))
-            if run is not None:
-                out.append((seed, sum(r["return_mean"] for r in run.curve) / len(run.curve)))
+            points = [r["return_mean"] for r in run.curve if r["env_steps"] <= end] if run is not None else []
+            if points:
+                out.append((seed, sum(points) / len(points)))
         return out
 
 
