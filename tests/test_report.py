@@ -275,16 +275,25 @@ def test_the_summary_names_an_algorithm_that_stopped_short_of_the_budget(tmp_pat
     )
 
 
-def test_convergence_is_compared_over_the_env_steps_every_run_reached(tmp_path):
-    def curve(algo, seed):  # ARS's curves end at 20,000 of the 30,000 steps, the others' at 30,000
-        return _curve(algo, seed)[: 2 if algo == "ars" else 3]
-
-    data = load_study(make_study(tmp_path / "study", curve=curve))
-    assert data.curve_end("flat-contact") == 20_000
-    for algo in ALGOS:  # each run's mean over its first two points (10,000 and 20,000 steps), never the third
+def test_convergence_is_compared_over_the_evaluation_points_every_run_reached(tmp_path):
+    study = make_study(tmp_path / "study")  # curves evaluated at 10,000, 20,000 and 30,000 env steps
+    for seed in range(3):  # ARS's runs stop short, at 25,000: their last point is off the others' grid
+        csv = study / "runs" / "ars" / "flat-contact" / f"seed{seed}" / "learning_curve.csv"
+        csv.write_text(csv.read_text().replace("\n30000,", "\n25000,"))
+    data = load_study(study)
+    assert data.steps_used("flat-contact", "ars") == [25_000] * 3
+    assert data.curve_end("flat-contact") == 20_000  # the last point every run has
+    for algo in ALGOS:  # each run's mean over its first two points, never its third
         scores = data.seed_curve_scores(algo, "flat-contact")
         assert [seed for seed, _ in scores] == [0, 1, 2]
-        assert [v for _, v in scores] == pytest.approx([sum(curve(algo, seed)[:2]) / 2 for seed in range(3)])
+        assert [v for _, v in scores] == pytest.approx([sum(_curve(algo, seed)[:2]) / 2 for seed in range(3)])
+
+
+def test_the_per_seed_section_leaves_out_the_claims_the_study_cannot_test(tmp_path):
+    text = _report(make_study(tmp_path / "study", spec_changes={"algos": ["sac", "ppo"]}))
+    per_seed = text.split("## Per seed", 1)[1].split("\n## ", 1)[0]
+    assert "### SAC has the lowest foot slip in all scenarios" in per_seed
+    assert "### ARS" not in per_seed  # no ARS in the study: its claims are "not in this study"
 
 
 def test_report_imports_neither_torch_nor_pybullet(tmp_path):
@@ -474,7 +483,10 @@ def test_the_budget_says_which_algorithms_were_still_improving(tmp_path):
 
     study = make_study(tmp_path / "study", seeds=5, curve=curve, spec_changes={"steps": 300_000})
     text = _report(study)
-    assert "at this study's budget, 300,000 env steps per run, not the paper's 4,000,000 (7.5 % of it)" in text
+    assert (
+        "at this study's budget, 300,000 env steps per run (ARS used 30,000, SAC used 30,000, PPO used 30,000, see "
+        "*Budget* for why), not the paper's 4,000,000 (7.5 % of it)" in text  # the test's curves end at 30 k
+    )
     assert "| ARS | flat-contact | 5 |" in text and "| levelled off |" in text
     assert "| SAC | flat-contact | 5 | 30,000 | 10.1 ± 0.294 | still improving |" in text  # the curves end at 30 k
     assert "| PPO | flat-contact | 5 |" in text and "| declining |" in text

@@ -21,10 +21,13 @@ from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized
 from spotbench.report.budget import trend
 from spotbench.report.claims import (
     CLAIMS,
+    CURVE_RETURN,
     LEAVE_ONE_OUT_SAMPLES,
     METRICS,
     MIN_SEEDS_FOR_VERDICT,
+    Claim,
     ClaimRow,
+    Scope,
     Seeded,
     claim_row,
     claim_scope,
@@ -131,10 +134,12 @@ def _setup(data: StudyData, out: Path) -> list[str]:
 def budget_statement(data: StudyData) -> str:
     """Whose budget the verdicts are at, in one sentence."""
     steps = data.spec.steps
+    short = _short_of_budget(data).lstrip("; ")
+    short = f" ({short})" if short else ""
     if steps >= PAPER_TOTAL_STEPS:
-        return f"Verdicts at {steps:,} env steps per run, the paper's budget ({PAPER_TOTAL_STEPS:,}) or more."
+        return f"Verdicts at {steps:,} env steps per run{short}, the paper's budget ({PAPER_TOTAL_STEPS:,}) or more."
     return (
-        f"Every verdict below is at this study's budget, {steps:,} env steps per run, not the paper's "
+        f"Every verdict below is at this study's budget, {steps:,} env steps per run{short}, not the paper's "
         f"{PAPER_TOTAL_STEPS:,} ({100 * steps / PAPER_TOTAL_STEPS:.1f} % of it): an algorithm that was still improving "
         "when its budget ran out could rank otherwise at 4 M (the budget section says which were)."
     )
@@ -182,7 +187,7 @@ def _budget(data: StudyData, out: Path) -> list[str]:
             else:
                 change = f"{fmt(t.mean)} ± {fmt(2 * t.se)}"
             rows.append([algo.upper(), sc, str(len(t.changes)), used, change, t.status])
-        baseline = _baseline(data, sc)
+        baseline = data.curve_baseline(sc)
         rows.append(["open-loop gait", sc, "—", "—", f"0 (a fixed policy: {fmt(baseline)} throughout)", "—"])
     header = ["policy", "scenario", "runs", "env steps used", "change over the last quarter", "at the end"]
     return lines + _table(header, rows)
@@ -208,12 +213,6 @@ def _short_of_budget(data: StudyData) -> str:
     return f"; {', '.join(short)}, see *Budget* for why"
 
 
-def _baseline(data: StudyData, scenario: str) -> float:
-    """The open-loop gait's return on the learning curves' episodes of `scenario`."""
-    curves = [run.curve for (_, sc, _), run in sorted(data.runs.items()) if sc == scenario and run.curve]
-    return curves[0][0]["baseline_return"] if curves else float("nan")
-
-
 def _per_seed(data: StudyData, out: Path) -> list[str]:
     figures.seed_returns(data, out / "fig_seeds.png", _caption(data))
     lines = [
@@ -234,10 +233,23 @@ def _per_seed(data: StudyData, out: Path) -> list[str]:
     lines += _seed_table(data, data.scenarios, returns, gait)
     for claim in CLAIMS:
         scope = claim_scope(data, claim)
+        if not scope.scenarios or claim.best not in data.spec.algos:
+            continue  # "not in this study" (the claims table says so)
         gait = [open_loop_value(data, claim, sc, scope) for sc in scope.scenarios]
         table = _seed_table(data, scope.scenarios, seeded_scores(data, claim, scope), gait)
-        lines += [f"### {claim.text}{scope.note}: {claim.metric.heading}", "", *table]
+        lines += [f"### {claim.text}{scope.note}: {claim.metric.heading}{_curve_range(data, claim, scope)}", ""]
+        lines += table
     return lines
+
+
+def _curve_range(data: StudyData, claim: Claim, scope: Scope) -> str:
+    """', up to 255,000 env steps (flat-contact), ...' for the convergence claim, whose curves are cut there."""
+    if claim.metric is not CURVE_RETURN:
+        return ""
+    ends = [
+        f"{data.curve_end(sc):,.0f} env steps ({sc})" for sc in scope.scenarios if math.isfinite(data.curve_end(sc))
+    ]
+    return f", up to {', '.join(ends)}" if ends else ""
 
 
 def _seed_table(

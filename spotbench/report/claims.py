@@ -156,8 +156,7 @@ def seeded_scores(data: StudyData, claim: Claim, scope: Scope) -> dict[str, Seed
 def open_loop_value(data: StudyData, claim: Claim, scenario: str, scope: Scope) -> float:
     """The open-loop gait's value on the claim's metric in one scenario of its scope."""
     if claim.metric is CURVE_RETURN:
-        curves = [run.curve for (_, s, _), run in sorted(data.runs.items()) if s == scenario and run.curve]
-        return curves[0][0]["baseline_return"] if curves else float("nan")
+        return data.curve_baseline(scenario)
     return data.open_loop_score(scenario, scope.condition(scenario), claim.metric.key)
 
 

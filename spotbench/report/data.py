@@ -94,9 +94,19 @@ class StudyData:
         )
 
     def curve_end(self, scenario: str) -> float:
-        """The fewest env steps any run of the scenario reached: the range over which learning
-        curves are compared, since ARS stops short of the budget and PPO past it."""
-        return min(self.steps_used(scenario), default=math.inf)
+        """The last evaluation point of the learning curves that every run of the scenario reached:
+        the range over which curves are compared, since ARS stops short of the budget and PPO past
+        it. Curves are evaluated every spec.steps // spec.eval_points env steps (and at their end),
+        so every run is scored on the same points."""
+        fewest = min(self.steps_used(scenario), default=math.inf)
+        every = max(1, self.spec.steps // self.spec.eval_points)
+        return fewest if math.isinf(fewest) else float(fewest // every * every)
+
+    def curve_baseline(self, scenario: str) -> float:
+        """The open-loop gait's return on the learning curves' episodes of the scenario (the same in
+        every row of every curve of it); NaN when no run has a curve."""
+        curves = [run.curve for (_, sc, _), run in sorted(self.runs.items()) if sc == scenario and run.curve]
+        return curves[0][0]["baseline_return"] if curves else float("nan")
 
     def seed_curve_scores(self, algo: str, scenario: str) -> list[tuple[int, float]]:
         """Per run (with its seed), the mean evaluation return over its learning curve up to

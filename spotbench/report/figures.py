@@ -4,6 +4,7 @@ IQM over seeds with its 95 % stratified-bootstrap interval; a cell without data 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -49,7 +50,6 @@ def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
     rows = int(np.ceil(len(scenarios) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False)
     for ax, scenario in zip(axes.flat, scenarios):
-        baseline = None
         for algo in data.spec.algos:
             curves = [run.curve for (a, sc, _), run in sorted(data.runs.items()) if (a, sc) == (algo, scenario)]
             if not curves:
@@ -74,8 +74,8 @@ def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
                     lw=0.7,
                     alpha=0.45,
                 )
-            baseline = curves[0][0]["baseline_return"]
-        if baseline is not None:
+        baseline = data.curve_baseline(scenario)
+        if math.isfinite(baseline):
             ax.axhline(baseline, color=COLORS[OPEN_LOOP], ls="--", lw=1, label="open-loop gait")
         ax.set_title(scenario)
         ax.set_xlabel("environment steps")
