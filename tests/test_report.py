@@ -296,6 +296,28 @@ def test_the_per_seed_section_leaves_out_the_claims_the_study_cannot_test(tmp_pa
     assert "### ARS" not in per_seed  # no ARS in the study: its claims are "not in this study"
 
 
+def test_a_claim_in_all_scenarios_is_judged_in_each_and_one_loss_contradicts_it(tmp_path):
+    study = make_study(tmp_path / "study", spec_changes={"terrains": ["flat", "rough"]})
+    for folder in [study / "open-loop", *(study / "runs" / algo for algo in ALGOS)]:
+        shutil.copytree(folder / "flat-contact", folder / "rough-contact")
+    for seed in range(3):  # on rough ground SAC slips most (0.2 against ARS's 0.07 and PPO's 0.09)
+        path = study / "runs" / "sac" / "rough-contact" / f"seed{seed}" / "eval" / "rough-contact-randomized.json"
+        record = json.loads(path.read_text())
+        record["summary"]["slip"] = 0.2
+        path.write_text(json.dumps(record))
+    data = load_study(study)
+    slip = claim_row(data, CLAIMS[1])  # "SAC has the lowest foot slip in all scenarios"
+    assert slip.verdict.startswith("contradicted")  # pooled, SAC's win on flat would cancel its loss on rough
+    assert slip.probabilities == (
+        "P(SAC better than ARS) in flat-contact = 1.00 [1.00, 1.00]",
+        "P(SAC better than ARS) in rough-contact = 0.00 [0.00, 0.00]",
+        "P(SAC better than PPO) in flat-contact = 1.00 [1.00, 1.00]",
+        "P(SAC better than PPO) in rough-contact = 0.00 [0.00, 0.00]",
+    )
+    energy = claim_row(data, CLAIMS[3])  # "ARS uses the least energy": one number over the scenarios
+    assert [p.split(" = ")[0] for p in energy.probabilities] == ["P(ARS better than SAC)", "P(ARS better than PPO)"]
+
+
 def test_report_imports_neither_torch_nor_pybullet(tmp_path):
     study = make_study(tmp_path / "study", seeds=2)
     code = (

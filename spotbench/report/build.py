@@ -564,7 +564,9 @@ def _claims(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
         "",
         "Verdict from the probability of improvement: *supported* when the claimed algorithm beats every other with "
         "a CI above "
-        "0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; with fewer than "
+        "0.5, *contradicted* when one beats it with a CI below 0.5, otherwise not resolved; a claim *in all "
+        "scenarios* is judged in each scenario (supported only if in every one, contradicted if in any one), the "
+        "others over all scenarios pooled; with fewer than "
         f"{MIN_SEEDS_FOR_VERDICT} runs per cell no verdict is given, only the direction of our data. Returns are on "
         "different "
         "scales (the paper gives no reward weights), so orderings are compared, not raw values. Units are those of "

@@ -70,6 +70,11 @@ class Claim:
     best: str
     metric: Metric
     scope: Literal["flat-contact", "all", "rough"]
+    each_scenario: bool = False
+    """Judged in each scenario of the scope ("in all scenarios"): supported only when supported in
+    every one, contradicted when another algorithm beats it in any one; otherwise pooled over them
+    (the probability of improvement over tasks, which lets a win in one scenario cancel a loss in
+    another)."""
 
 
 CLAIMS = (
@@ -80,8 +85,10 @@ CLAIMS = (
         METRIC["return_mean"],
         "flat-contact",
     ),
-    Claim("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", METRIC["slip"], "all"),
-    Claim("SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", METRIC["fall_rate"], "all"),
+    Claim("SAC has the lowest foot slip in all scenarios", "SAC lowest (Fig. 3a)", "sac", METRIC["slip"], "all", True),
+    Claim(
+        "SAC has the lowest fall rate in all scenarios", "SAC lowest (Fig. 3b)", "sac", METRIC["fall_rate"], "all", True
+    ),
     Claim(
         "ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", METRIC["energy"], "all"
     ),
@@ -165,22 +172,40 @@ def _values(seeded: Seeded) -> list[list[float]]:
 
 
 def _judge(
-    runs: dict[str, list[list[float]]], best: str, others: Sequence[str], sign: float, samples: int
+    runs: dict[str, list[list[float]]],
+    best: str,
+    others: Sequence[str],
+    sign: float,
+    samples: int,
+    each: Sequence[str] | None = None,
 ) -> tuple[str, list[str]]:
-    """The verdict on `best` against `others` and the probabilities of improvement behind it."""
+    """The verdict on `best` against `others` and the probabilities of improvement behind it:
+    pooled over the scenarios (tasks), or, with `each` (the scenarios' names), one per scenario."""
     signed = {a: [[sign * v for v in t] for t in r] for a, r in runs.items()}
+    groups = [(None, list(range(len(signed[best]))))]
+    if each is not None:
+        groups = [(name, [t]) for t, name in enumerate(each) if signed[best][t]]
     texts, intervals = [], []
     for other in others:
-        low, high = probability_of_improvement_ci(signed[best], signed[other], samples=samples)
-        p = probability_of_improvement(signed[best], signed[other])
-        texts.append(f"P({best.upper()} better than {other.upper()}) = {fmt_probability(p, low, high)}")
-        intervals.append((low, high))
+        for name, tasks in groups:
+            x, y = [signed[best][t] for t in tasks], [signed[other][t] for t in tasks]
+            low, high = probability_of_improvement_ci(x, y, samples=samples)
+            where = "" if name is None else f" in {name}"
+            text = fmt_probability(probability_of_improvement(x, y), low, high)
+            texts.append(f"P({best.upper()} better than {other.upper()}){where} = {text}")
+            intervals.append((low, high))
     fewest = min((len(t) for a in (best, *others) for t in runs[a] if t), default=0)
     return verdict(intervals, fewest), texts
 
 
 def leave_one_out(
-    seeded: dict[str, Seeded], best: str, others: Sequence[str], sign: float, scenarios: Sequence[str], result: str
+    seeded: dict[str, Seeded],
+    best: str,
+    others: Sequence[str],
+    sign: float,
+    scenarios: Sequence[str],
+    result: str,
+    each: bool = False,
 ) -> str:
     """Whether a supported or contradicted verdict survives dropping any one run: '' when it
     does, otherwise which runs decide it ('decided by SAC seed 3 (flat-contact): without it,
@@ -194,7 +219,7 @@ def leave_one_out(
             for i, (seed, _) in enumerate(task):
                 dropped = {a: _values(r) for a, r in seeded.items()}
                 dropped[algo][t] = [v for j, (_, v) in enumerate(task) if j != i]
-                without, _ = _judge(dropped, best, others, sign, LEAVE_ONE_OUT_SAMPLES)
+                without, _ = _judge(dropped, best, others, sign, LEAVE_ONE_OUT_SAMPLES, scenarios if each else None)
                 if without != result:
                     deciders.setdefault(without, []).append((algo, scenarios[t], seed))
     if not deciders:
@@ -251,7 +276,8 @@ def claim_row(data: StudyData, claim: Claim) -> ClaimRow:
     if claim.best not in runs or not others or not any(runs[claim.best]):
         return ClaimRow(claim.text + note, claim.paper, "not in this study", (), "not tested", "")
     sign = -1.0 if claim.metric.lower_better else 1.0
-    result, probabilities = _judge(runs, claim.best, others, sign, BOOTSTRAP_SAMPLES)
+    each = scenarios if claim.each_scenario else None
+    result, probabilities = _judge(runs, claim.best, others, sign, BOOTSTRAP_SAMPLES, each)
     ours = (
         f"IQM {claim.metric.heading}: "
         + ", ".join(f"{a.upper()} {fmt(estimate(r).value)}" for a, r in runs.items())
@@ -262,5 +288,5 @@ def claim_row(data: StudyData, claim: Claim) -> ClaimRow:
     if reason is not None and result != "no data":
         result = f"no verdict: not one code ({reason})"
     elif result in ("supported", "contradicted"):
-        result += leave_one_out(seeded, claim.best, others, sign, scenarios, result)
+        result += leave_one_out(seeded, claim.best, others, sign, scenarios, result, claim.each_scenario)
     return ClaimRow(claim.text + note, claim.paper, ours, tuple(probabilities), result, budget)
