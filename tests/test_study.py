@@ -22,6 +22,7 @@ from spotbench.errors import UsageError
 from spotbench.interrupt import descendants
 from spotbench.report.build import write_report
 from spotbench.study.deadline import Deadline, estimated_s, left_to_train
+from spotbench.study.estimate import load_rates
 from spotbench.study.executor import LocalExecutor
 from spotbench.study.runner import plan, run_study, unfinished
 from spotbench.study.spec import make_spec
@@ -191,11 +192,12 @@ def test_a_failed_job_is_raised_even_when_the_deadline_stops_the_others(tmp_path
 def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
     spec = make_spec("quick", **dict(TINY, algos=("sac",), seeds=1, steps=300_000))
     (job,) = [job for job in plan(spec, tmp_path / "study") if job.algo == "sac"]
-    whole = estimated_s(job)
+    rates = load_rates()
+    whole = estimated_s(job, rates)
     (job.out_dir / "checkpoint").mkdir(parents=True)
     (job.out_dir / "checkpoint" / "state.json").write_text(json.dumps({"env_steps": 225_000, "wall_s": 1.0}))
     assert left_to_train(job).steps == 75_000
-    assert estimated_s(job) < 0.3 * whole  # a quarter of the training left
+    assert estimated_s(job, rates) < 0.3 * whole  # a quarter of the training left
 
 
 def test_stop_after_on_the_command_line_says_what_is_left(tmp_path, capsys):

@@ -12,11 +12,13 @@ is slower) is stopped as Ctrl-C stops it and resumes from its last checkpoint ne
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from spotbench.study.estimate import Rates, job_cost, load_rates
 from spotbench.study.jobs import Job, is_done
 
 
@@ -46,13 +48,11 @@ def left_to_train(job: Job) -> Job:
     return dataclasses.replace(job, steps=max(0, job.steps - done))
 
 
-def estimated_s(job: Job) -> float:
+def estimated_s(job: Job, rates: Rates) -> float:
     """The dry run's wall-time estimate for what the job has left to do."""
-    from spotbench.study.estimate import job_cost, load_rates
-
-    return job_cost(left_to_train(job), load_rates()).wall_s
+    return job_cost(left_to_train(job), rates).wall_s
 
 
 def deadline_in(seconds: float) -> Deadline:
-    """A deadline `seconds` from now, jobs costed by `estimated_s`."""
-    return Deadline(time.monotonic() + seconds, estimated_s)
+    """A deadline `seconds` from now, jobs costed by `estimated_s` at the recorded rates (read once)."""
+    return Deadline(time.monotonic() + seconds, functools.partial(estimated_s, rates=load_rates()))

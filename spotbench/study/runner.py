@@ -13,7 +13,7 @@ from pathlib import Path
 from spotbench.errors import UsageError
 from spotbench.fileio import write_json
 from spotbench.scenarios import parse_scenario
-from spotbench.study.deadline import deadline_in, estimated_s
+from spotbench.study.deadline import Deadline, deadline_in
 from spotbench.study.estimate import duration
 from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.study.jobs import Job, conditions_for, is_done
@@ -168,7 +168,7 @@ def run_study(
     deadline = None
     if stop_after_s is not None:
         deadline = deadline_in(stop_after_s)
-        too_long = _longer_than(jobs, stop_after_s)
+        too_long = _longer_than(jobs, deadline)
         if too_long:
             print(f"spotbench: {too_long}", file=sys.stderr)
     executor = executor or LocalExecutor(local_parallel(spec), deadline)
@@ -194,9 +194,11 @@ def run_study(
     return study_dir
 
 
-def _longer_than(jobs: Sequence[Job], seconds: float) -> str | None:
-    """A line naming the jobs that cannot start in a stretch of `seconds` (their estimate is longer), or None."""
-    costs = {job.label: estimated_s(job) for job in jobs if not is_done(job)}
+def _longer_than(jobs: Sequence[Job], deadline: Deadline) -> str | None:
+    """A line naming the jobs that cannot start before the deadline, however soon (their estimate
+    is longer than the whole stretch), or None."""
+    seconds = deadline.remaining_s()
+    costs = {job.label: deadline.cost_s(job) for job in jobs if not is_done(job)}
     too_long = sorted((cost, label) for label, cost in costs.items() if cost > seconds)
     if not too_long:
         return None
