@@ -96,7 +96,8 @@ def make_study(
     }
     root.mkdir(parents=True)
     (root / "study.json").write_text(json.dumps(spec, indent=2))
-    (root / "timing.json").write_text(json.dumps({"sessions": [{"wall_s": 1409.9, "cores": 2}]}))
+    stretches = [{"wall_s": 1000.0, "cores": 2}, {"wall_s": 409.9, "cores": 16}]  # a study in two stretches
+    (root / "timing.json").write_text(json.dumps({"sessions": stretches}))
     for condition in CONDITIONS:
         _write_eval(root / "open-loop" / "flat-contact", condition, _summary("open-loop", 0, condition))
     if provenance("open-loop", 0) is not None:
@@ -170,7 +171,16 @@ def test_report_has_every_section_with_units_and_numbers_for_people(tmp_path):
         assert unit in text
     for claim in CLAIMS:
         assert claim.text in text
-    assert "23.5 min" in text
+    assert (
+        "- Wall time of the study: 23.5 min on 2 to 16 cores, over the 2 sessions that recorded themselves in "
+        "timing.json (a session killed outright records nothing)." in text
+    )
+
+
+def test_a_session_recorded_without_its_cores_still_counts(tmp_path):
+    study = make_study(tmp_path / "study", seeds=1)
+    (study / "timing.json").write_text(json.dumps({"sessions": [{"wall_s": 60.0}, {"wall_s": 30.0, "cores": 4}]}))
+    assert load_study(study).sessions == [(60.0, None), (30.0, 4)]
 
 
 def test_infinite_cost_of_transport_is_ranked_not_dropped(tmp_path):

@@ -9,8 +9,6 @@ Reads JSON and CSV, draws PNGs: it imports neither torch nor PyBullet.
 from __future__ import annotations
 
 import math
-import os
-import platform
 from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
@@ -98,13 +96,23 @@ def _no_data_note(gaps: list[str]) -> list[str]:
 Section = Callable[[StudyData, Path], list[str]]
 
 
+def _wall_time(sessions: Sequence[tuple[float, int | None]]) -> str:
+    """The study's wall time from the sessions that recorded it (timing.json), saying what that
+    count leaves out: a study run in stretches can have had sessions killed outright."""
+    cores = sorted({c for _, c in sessions if c is not None})
+    on = "" if not cores else f" on {cores[0]} cores" if len(cores) == 1 else f" on {cores[0]} to {cores[-1]} cores"
+    n = len(sessions)
+    return (
+        f"Wall time of the study: {sum(w for w, _ in sessions) / 60:.1f} min{on}, over the {n} "
+        f"session{'s' if n > 1 else ''} that recorded {'themselves' if n > 1 else 'itself'} in timing.json "
+        "(a session killed outright records nothing)"
+    )
+
+
 def _setup(data: StudyData, out: Path) -> list[str]:
     lines = ["## Set-up", "", f"- {_provenance(data)}."]
-    if data.wall_s is not None:
-        lines.append(
-            f"- Wall time of the study: {data.wall_s / 60:.1f} min on {os.cpu_count()} cores "
-            f"({platform.machine()}, {platform.system()}, Python {platform.python_version()})."
-        )
+    if data.sessions:
+        lines.append(f"- {_wall_time(data.sessions)}.")
     lines.append(
         "- Every number below is the interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence "
         "interval "

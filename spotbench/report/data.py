@@ -17,7 +17,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
 from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, parse_scenario
-from spotbench.study.layout import load_spec, open_loop_dir, run_dir, wall_times
+from spotbench.study.layout import load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
 from spotbench.train.rundir import RunDir
 
@@ -61,7 +61,8 @@ class StudyData:
     open_loop_provenance: dict[str, Provenance] = field(default_factory=dict)
     missing: list[str] = field(default_factory=list)
     """Runs of the spec that have not finished."""
-    wall_s: float | None = None
+    sessions: list[tuple[float, int | None]] = field(default_factory=list)
+    """Wall time (s) and cores of each session that recorded itself in timing.json."""
 
     @property
     def scenarios(self) -> list[str]:
@@ -210,8 +211,7 @@ def load_study(study_dir: Path) -> StudyData:
                 data.runs[(algo, scenario, seed)] = RunData(
                     curve, _evals(run.path, scenario), _provenance(run.path), _sim2sim(run.path)
                 )
-    sessions = wall_times(study_dir)
-    data.wall_s = sum(sessions) if sessions else None
+    data.sessions = sessions(study_dir)
     if not data.runs:
         raise UsageError(f"{study_dir} has no finished runs yet: run `spotbench study` first")
     return data

@@ -53,9 +53,13 @@ def _sessions(path: Path) -> list[dict[str, float]]:
     return sessions
 
 
-def wall_times(study_dir: Path) -> list[float]:
-    """Wall time of each session that worked on the study (s); empty when none was recorded."""
-    return [float(s["wall_s"]) for s in _sessions(Path(study_dir) / TIMING_FILE)]
+def sessions(study_dir: Path) -> list[tuple[float, int | None]]:
+    """Wall time (s) and cores of each session that worked on the study and recorded itself (a
+    session killed outright records nothing); empty when none did."""
+    return [
+        (float(s["wall_s"]), int(s["cores"]) if _is_number(s.get("cores")) else None)
+        for s in _sessions(Path(study_dir) / TIMING_FILE)
+    ]
 
 
 def record_session(study_dir: Path, wall_s: float, cores: int) -> None:

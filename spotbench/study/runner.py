@@ -17,7 +17,7 @@ from spotbench.study.deadline import Deadline, deadline_in
 from spotbench.study.estimate import duration
 from spotbench.study.executor import Executor, LocalExecutor
 from spotbench.study.jobs import Job, conditions_for, is_done
-from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, wall_times
+from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, sessions
 from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
 
@@ -129,7 +129,7 @@ def check_spec(spec: StudySpec, study_dir: Path) -> bool:
     study_dir = Path(study_dir)
     if study_dir.exists() and not study_dir.is_dir():
         raise UsageError(f"{study_dir} is a file, not a study directory")
-    wall_times(study_dir)  # a corrupt timing.json stops the study now, not after its last job
+    sessions(study_dir)  # a corrupt timing.json stops the study now, not after its last job
     if not (study_dir / SPEC_FILE).is_file():
         return False
     record, previous = json.loads(json.dumps(spec.as_dict())), json.loads(json.dumps(load_spec(study_dir).as_dict()))
