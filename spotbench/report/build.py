@@ -45,6 +45,7 @@ from spotbench.report.stats import (
     probability_of_improvement_ci,
 )
 from spotbench.sim.config import DEFAULT_ENGINE
+from spotbench.study.layout import Session
 from spotbench.train.hyperparams import PAPER_TOTAL_STEPS
 
 SEEDS_ADVISED = 5
@@ -96,14 +97,14 @@ def _no_data_note(gaps: list[str]) -> list[str]:
 Section = Callable[[StudyData, Path], list[str]]
 
 
-def _wall_time(sessions: Sequence[tuple[float, int | None]]) -> str:
+def _wall_time(sessions: Sequence[Session]) -> str:
     """The study's wall time from the sessions that recorded it (timing.json), saying what that
     count leaves out: a study run in stretches can have had sessions killed outright."""
-    cores = sorted({c for _, c in sessions if c is not None})
+    cores = sorted({s.cores for s in sessions if s.cores is not None})
     on = "" if not cores else f" on {cores[0]} cores" if len(cores) == 1 else f" on {cores[0]} to {cores[-1]} cores"
     n = len(sessions)
     return (
-        f"Wall time of the study: {sum(w for w, _ in sessions) / 60:.1f} min{on}, over the {n} "
+        f"Wall time of the study: {sum(s.wall_s for s in sessions) / 60:.1f} min{on}, over the {n} "
         f"session{'s' if n > 1 else ''} that recorded {'themselves' if n > 1 else 'itself'} in timing.json "
         "(a session killed outright records nothing)"
     )

@@ -17,7 +17,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
 from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, parse_scenario
-from spotbench.study.layout import load_spec, open_loop_dir, run_dir, sessions
+from spotbench.study.layout import Session, load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
 from spotbench.train.rundir import RunDir
 
@@ -61,8 +61,7 @@ class StudyData:
     open_loop_provenance: dict[str, Provenance] = field(default_factory=dict)
     missing: list[str] = field(default_factory=list)
     """Runs of the spec that have not finished."""
-    sessions: list[tuple[float, int | None]] = field(default_factory=list)
-    """Wall time (s) and cores of each session that recorded itself in timing.json."""
+    sessions: list[Session] = field(default_factory=list)
 
     @property
     def scenarios(self) -> list[str]:

@@ -14,6 +14,7 @@ the report reads a study through this module and nothing heavier.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
@@ -53,11 +54,19 @@ def _sessions(path: Path) -> list[dict[str, float]]:
     return sessions
 
 
-def sessions(study_dir: Path) -> list[tuple[float, int | None]]:
-    """Wall time (s) and cores of each session that worked on the study and recorded itself (a
-    session killed outright records nothing); empty when none did."""
+class Session(NamedTuple):
+    """One session that worked on the study and recorded itself in timing.json (a session killed
+    outright records nothing)."""
+
+    wall_s: float
+    cores: int | None
+    """None in a record that did not say."""
+
+
+def sessions(study_dir: Path) -> list[Session]:
+    """The study's recorded sessions, oldest first; empty when none was recorded."""
     return [
-        (float(s["wall_s"]), int(s["cores"]) if _is_number(s.get("cores")) else None)
+        Session(float(s["wall_s"]), int(s["cores"]) if _is_number(s.get("cores")) else None)
         for s in _sessions(Path(study_dir) / TIMING_FILE)
     ]
 
