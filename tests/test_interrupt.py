@@ -6,13 +6,17 @@ rerun (or --resume) continues. Real commands in their own process groups; nothin
 from __future__ import annotations
 
 import json
+import multiprocessing
 import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
 from procs import cli, files, interrupt, lock_holders, start, wait_for
 
 from spotbench.envs.config import EnvConfig
+from spotbench.study.executor import _die_with_parent, _stop
 from spotbench.train.hyperparams import ARSParams
 from spotbench.train.spec import ars_update_cost
 
@@ -102,3 +106,24 @@ def test_ctrl_c_stops_a_local_study_and_a_rerun_continues_it(tmp_path):
         steps = _curve_steps(run)
         assert steps == sorted(set(steps)), f"{run}: a learning-curve row was written twice"
     assert len(list(study.glob("runs/*/*/*"))) == 4
+
+
+def _sleep(seconds: float) -> None:
+    time.sleep(seconds)
+
+
+def test_a_stopped_pool_leaves_no_thread_for_the_exit_hook_to_race():
+    """After `_stop` the pool's manager thread has ended and closed its wake-up pipe. Left running,
+    it raced CPython 3.11's exit hook, which writes to that pipe unguarded: a "Bad file
+    descriptor" traceback after "spotbench: interrupted" in about 1 exit in 8."""
+    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent)
+    futures = [pool.submit(_sleep, 60.0) for _ in range(3)]
+    deadline = time.monotonic() + 30
+    while not all(f.running() for f in futures[:2]) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    manager = pool._executor_manager_thread  # type: ignore[attr-defined]
+    wakeup = pool._executor_manager_thread_wakeup  # type: ignore[attr-defined]
+    assert manager is not None and manager.is_alive()
+    _stop(pool)
+    assert not manager.is_alive() and wakeup._closed
+    assert all(f.done() for f in futures)
