@@ -113,21 +113,20 @@ class LocalExecutor:
         pool.shutdown(wait=True)
 
 
+_MANAGER_JOIN_S = 30.0
+"""How long `_stop` waits for the pool's manager thread; it exits within milliseconds of its
+workers' deaths, and a stop must never hang on it."""
+
+
 def _stop(pool: ProcessPoolExecutor) -> None:
     """Cancel what has not started; kill the workers and every process they started; then wait
-    for the pool's manager thread to see them dead and close its wake-up pipe. The first
-    `shutdown(wait=False)` forgets that thread, so a second `shutdown(wait=True)` joins nothing:
-    the thread would still be closing the pipe when the interpreter's exit hook writes to it
-    (CPython 3.11 does not guard that write: "Bad file descriptor" at exit, 1 exit in 8)."""
+    for the pool's manager thread to see them dead and close its wake-up pipe. `shutdown` forgets
+    that thread even when it does not wait for it, so a later `shutdown(wait=True)` would join
+    nothing: the thread would still be closing the pipe when the interpreter's exit hook writes
+    to it (CPython 3.11 does not guard that write: "Bad file descriptor" at exit, 1 exit in 8)."""
     workers = list(getattr(pool, "_processes", None) or {})
     manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     kill_tree(workers)
     if manager is not None:
         manager.join(timeout=_MANAGER_JOIN_S)
-    pool.shutdown(wait=True)
-
-
-_MANAGER_JOIN_S = 30.0
-"""How long `_stop` waits for the manager thread; it exits within milliseconds of its workers'
-deaths, and a stop must never hang on it."""
