@@ -131,6 +131,29 @@ def test_a_study_directory_keeps_its_spec(tmp_path):
         run_study(make_spec("quick", **dict(TINY, algos=("ppo",), seeds=1, steps=900)), tmp_path / "s", progress=False)
 
 
+def test_a_study_grows_by_appended_scenarios_and_keeps_its_runs(tmp_path):
+    from spotbench.study.layout import load_spec
+    from spotbench.study.runner import check_spec
+
+    both = ("contact", "no-contact")
+    first = make_spec("quick", **dict(TINY, algos=("ppo",), seeds=1, sensing=both, scenario_list=("flat-contact",)))
+    study = run_study(first, tmp_path / "s", progress=False)
+    config = (study / "runs" / "ppo" / "flat-contact" / "seed0" / "config.json").read_bytes()
+    grown = dataclasses.replace(first, scenario_list=("flat-contact", "flat-no-contact"))
+    assert {j.label: j for j in plan(grown, study)}["ppo flat-contact seed 0"] == plan(first, study)[-1]
+    run_study(grown, study, progress=False)
+    assert load_spec(study) == grown
+    assert (study / "runs" / "ppo" / "flat-no-contact" / "seed0" / "eval").is_dir()
+    assert (study / "runs" / "ppo" / "flat-contact" / "seed0" / "config.json").read_bytes() == config  # not redone
+    for other in (
+        dataclasses.replace(grown, scenario_list=("flat-contact",)),  # dropping a scenario
+        dataclasses.replace(grown, scenario_list=("flat-no-contact", "flat-contact")),  # reordering them
+        dataclasses.replace(grown, steps=grown.steps + 1),  # any other change
+    ):
+        with pytest.raises(UsageError, match="different spec"):
+            check_spec(other, study)
+
+
 # --- a study in stretches: --stop-after ----------------------------------------------------------
 def test_a_deadline_starts_only_the_jobs_that_fit_and_a_rerun_runs_the_rest(tmp_path):
     spec = make_spec("quick", **dict(TINY, seeds=1))
@@ -238,12 +261,12 @@ VERDICT_TINY = {
 }
 
 
-def test_the_verdict_preset_is_two_scenarios_five_seeds_with_more_episodes_on_rough_ground(tmp_path):
+def test_the_verdict_preset_is_four_scenarios_five_seeds_with_more_episodes_on_rough_ground(tmp_path):
     from spotbench.study.runner import plan
     from spotbench.study.spec import PRESETS, VERDICT_SAC_PRECISION, StudySpec
 
     spec = PRESETS["verdict"]
-    assert spec.scenarios == ["flat-contact", "rough-no-contact"]
+    assert spec.scenarios == ["flat-contact", "rough-no-contact", "flat-no-contact", "rough-contact"]
     assert (spec.algos, spec.seeds, spec.steps, spec.horizon, spec.eval_points) == (
         ("ars", "sac", "ppo"),
         5,
@@ -255,7 +278,7 @@ def test_the_verdict_preset_is_two_scenarios_five_seeds_with_more_episodes_on_ro
     assert spec.hyperparams == {"sac": {"precision": VERDICT_SAC_PRECISION}}
     assert VERDICT_SAC_PRECISION != "auto"  # every machine that continues the study trains SAC alike
     jobs = plan(spec, tmp_path)
-    assert len(jobs) == 2 + 3 * 2 * 5
+    assert len(jobs) == 4 + 3 * 4 * 5
     by_scenario = {j.scenario: j for j in jobs if j.algo == "sac" and j.seed == 0}
     assert [(c.terrain, c.randomize, c.episodes) for c in by_scenario["flat-contact"].conditions] == [
         ("flat", True, 20),
@@ -284,12 +307,15 @@ def test_the_verdict_dry_run_prints_its_plan_and_honours_only(tmp_path, capsys):
     out = tmp_path / "verdict"
     assert main(["study", "--preset", "verdict", "--out", str(out), "--dry-run"]) == 0
     text = capsys.readouterr().out
-    assert "32 jobs: 2 open-loop references and 30 training runs (3 algorithms x 2 scenarios x 5 seeds)" in text
-    assert "scenarios: flat-contact, rough-no-contact; evaluation episodes per condition: flat 20, rough 80" in text
+    assert "64 jobs: 4 open-loop references and 60 training runs (3 algorithms x 4 scenarios x 5 seeds)" in text
+    assert (
+        "scenarios: flat-contact, rough-no-contact, flat-no-contact, rough-contact; "
+        "evaluation episodes per condition: flat 20, rough 80"
+    ) in text
     assert "core-hours" in text and "shareable" in text
     assert main(["study", "--preset", "verdict", "--out", str(out), "--dry-run", "--only", "ars", "ppo"]) == 0
     text = capsys.readouterr().out
-    assert "22 jobs: 2 open-loop references and 20 training runs (2 algorithms x 2 scenarios x 5 seeds)" in text
+    assert "44 jobs: 4 open-loop references and 40 training runs (2 algorithms x 4 scenarios x 5 seeds)" in text
     assert "sac left for a later call: the study's spec is unchanged" in text
     assert "\nsac " not in text
     assert not out.exists()

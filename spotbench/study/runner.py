@@ -125,7 +125,8 @@ def local_parallel(spec: StudySpec) -> int:
 
 def check_spec(spec: StudySpec, study_dir: Path) -> bool:
     """Whether `study_dir` already holds this study; refuses a file, a corrupt timing.json, or a
-    study with a different spec (rerunning with another grid or budget would mix results)."""
+    study with a different spec (rerunning with another grid or budget would mix results), except
+    one that adds scenarios to it (adds_scenarios: False, the grown spec to be written)."""
     study_dir = Path(study_dir)
     if study_dir.exists() and not study_dir.is_dir():
         raise UsageError(f"{study_dir} is a file, not a study directory")
@@ -133,10 +134,25 @@ def check_spec(spec: StudySpec, study_dir: Path) -> bool:
     if not (study_dir / SPEC_FILE).is_file():
         return False
     record, previous = json.loads(json.dumps(spec.as_dict())), json.loads(json.dumps(load_spec(study_dir).as_dict()))
-    if record != previous:
-        changed = sorted(k for k in record.keys() | previous.keys() if record.get(k) != previous.get(k))
-        raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
-    return True
+    if record == previous:
+        return True
+    if adds_scenarios(record, previous):
+        return False  # the grown spec is written; the runs the study has keep their meaning
+    changed = sorted(k for k in record.keys() | previous.keys() if record.get(k) != previous.get(k))
+    raise UsageError(f"{study_dir} holds a study with a different spec ({', '.join(changed)}): use another --out")
+
+
+def adds_scenarios(record: dict[str, object], previous: dict[str, object]) -> bool:
+    """Whether spec `record` is `previous` with scenarios appended to its scenario list and nothing
+    else changed: the one way a study may grow. Every run it has was planned from its own scenario
+    and seed only (plan()), so the runs it has are the runs the grown study would make; the verdict
+    study grew this way from the paper's easiest and hardest scenarios to all four."""
+    before, after = previous.get("scenario_list"), record.get("scenario_list")
+    if not isinstance(before, list) or not isinstance(after, list) or not before:
+        return False
+    keys = (record.keys() | previous.keys()) - {"scenario_list"}
+    others_equal = all(record.get(k) == previous.get(k) for k in keys)
+    return others_equal and len(after) > len(before) and after[: len(before)] == before
 
 
 def run_study(

@@ -13,8 +13,8 @@ scenarios), each run's budget, and how it is evaluated. Three presets:
   fell from 25 to -31 over 9 updates.)
 
 - verdict: the study that judges the paper's claims within one workstation's reach: ARS, SAC and
-  PPO x the paper's easiest and hardest scenarios only, flat-contact (flat terrain, contact
-  sensing) and rough-no-contact (rough terrain, no contact sensing), not the 2x2 grid, x 5 seeds
+  PPO x the paper's four scenarios (VERDICT_SCENARIOS: flat-contact and rough-no-contact, its
+  easiest and hardest, which the study trained first, then flat-no-contact and rough-contact) x 5 seeds
   (rliable's minimum per cell, and what leaves a 4-run cell after dropping any one seed) x 300 k
   env steps, 10 s episodes (500 steps, as the paper preset), Table 1's hyperparameters with
   hyperparams.py's stated deviations, and SAC's precision fixed in the spec (VERDICT_SAC_PRECISION,
@@ -70,6 +70,12 @@ VERDICT_SAC_PRECISION = "bfloat16"
 SAC as the first did (a machine without AMX or AVX-512 BF16 emulates bfloat16: slower, not
 different); bfloat16 because the machine the study was sized for has AMX, and SAC's update is
 most of the study's cost (spotbench.train.precision)."""
+
+
+VERDICT_SCENARIOS = ("flat-contact", "rough-no-contact", "flat-no-contact", "rough-contact")
+"""The verdict study's scenarios in the order it trained them: first the paper's easiest and
+hardest (its first 30 runs), then the other two of Figure 2's four panels, appended so that the
+committed study grows into them (study.runner.adds_scenarios) without changing a run it has."""
 
 
 @dataclass(frozen=True)
@@ -212,7 +218,7 @@ PRESETS: dict[str, StudySpec] = {
         algos=ALGORITHMS,
         terrains=TERRAINS,
         sensing=SENSING,
-        scenario_list=("flat-contact", "rough-no-contact"),
+        scenario_list=VERDICT_SCENARIOS,
         seeds=5,
         steps=300_000,
         horizon=500,
