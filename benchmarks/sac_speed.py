@@ -8,8 +8,13 @@ roofline of its update.
    - `spotbench train --algo sac` as a study runs it (Table 1, the three stated changes, the
      observation filter, its evaluations and checkpoints, with evaluations reduced to 1 episode at
      the start and the end), with SAC's update computed by SB3 (`--set update=sb3`, the exact
-     float32 update), by the lean update in float32, and by the lean update at the precision
-     `auto` resolves to on this CPU (the default).
+     float32 update), by the lean update in float32, and by the lean update pinned to bfloat16
+     as the verdict study pins it: its bfloat16 products as this CPU computes them by default
+     (natively with AMX or AVX-512 BF16, else in float32 from bfloat16 operands), and on a CPU
+     with native bfloat16 also computed in float32 (SPOTBENCH_BFLOAT16_PRODUCTS=float32: what a
+     CPU without it does), so that one machine shows what the other costs. Without native
+     bfloat16, PyTorch's own emulation (SPOTBENCH_BFLOAT16_PRODUCTS=torch, about 40 times slower
+     than float32 on an AMD Zen 3) is timed over a tenth of the steps.
    - with `--sbx-python PYTHON` (an interpreter where `sbx-rl`, SAC in JAX, is installed; it is
      not a spotbench dependency): plain SBX SAC, the same plain SAC as SB3's, its update compiled
      by XLA on one thread.
@@ -27,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -36,8 +40,9 @@ from pathlib import Path
 
 import torch
 
+from spotbench.machine import cpu_model
 from spotbench.train.hyperparams import SACParams, params_for
-from spotbench.train.precision import fast_bfloat16, resolve_precision
+from spotbench.train.precision import BF16_PRODUCTS_VARIABLE, fast_bfloat16
 
 SCENARIO = "flat-contact"
 PLAIN = """
@@ -53,38 +58,51 @@ model.learn({steps})
 """
 
 
-def cpu_name() -> str:
-    """The CPU's model name (Linux), else the architecture."""
-    cpuinfo = Path("/proc/cpuinfo")
-    names = (
-        [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")]
-        if cpuinfo.is_file()
-        else []
-    )
-    return names[0] if names else platform.machine()
+def commands(steps: int, starts: int, folder: Path, sbx_python: str | None = None) -> dict[str, tuple[list[str], int]]:
+    """The command lines compared, by name, each with the env steps it runs."""
 
+    def spotbench(n: int, *options: str) -> list[str]:
+        command = [sys.executable, "-m", "spotbench.cli", "train", "--algo", "sac", "--steps", str(n)]
+        command += ["--eval-every", str(n), "--eval-episodes", "1", "--no-progress"]
+        return [*command, "--set", f"learning_starts={starts}", *options]
 
-def commands(steps: int, starts: int, folder: Path, sbx_python: str | None = None) -> dict[str, list[str]]:
-    """The command lines compared, by name."""
-    spotbench = [sys.executable, "-m", "spotbench.cli", "train", "--algo", "sac", "--steps", str(steps)]
-    spotbench += ["--eval-every", str(steps), "--eval-episodes", "1", "--no-progress"]
-    spotbench += ["--set", f"learning_starts={starts}"]
-    local = resolve_precision("auto", "cpu")
+    def products(how: str) -> list[str]:
+        return ["env", f"{BF16_PRODUCTS_VARIABLE}={how}"]
+
     sizes = {"steps": steps, "starts": starts}
-    plain = {"plain SB3 SAC (float32)": [sys.executable, "-c", PLAIN.format(library="stable_baselines3", **sizes)]}
-    if sbx_python:
-        plain["plain SBX SAC (JAX, float32)"] = [sbx_python, "-c", PLAIN.format(library="sbx", **sizes)]
-    return plain | {
-        "spotbench train, update=sb3 (float32)": [*spotbench, "--set", "update=sb3", "--out", str(folder / "a")],
-        "spotbench train, update=lean float32": [
-            *spotbench,
-            "--set",
-            "precision=float32",
-            "--out",
-            str(folder / "b"),
-        ],
-        f"spotbench train (default: lean, {local})": [*spotbench, "--out", str(folder / "c")],
+    plain = {
+        "plain SB3 SAC (float32)": ([sys.executable, "-c", PLAIN.format(library="stable_baselines3", **sizes)], steps)
     }
+    if sbx_python:
+        plain["plain SBX SAC (JAX, float32)"] = ([sbx_python, "-c", PLAIN.format(library="sbx", **sizes)], steps)
+    pinned = ["--set", "precision=bfloat16"]
+    ours = {
+        "spotbench train, update=sb3 (float32)": (
+            spotbench(steps, "--set", "update=sb3", "--out", str(folder / "a")),
+            steps,
+        ),
+        "spotbench train, lean float32": (
+            spotbench(steps, "--set", "precision=float32", "--out", str(folder / "b")),
+            steps,
+        ),
+    }
+    if fast_bfloat16("cpu"):
+        ours["spotbench train, lean bfloat16 (native)"] = (spotbench(steps, *pinned, "--out", str(folder / "c")), steps)
+        ours["spotbench train, lean bfloat16 (computed in float32)"] = (
+            [*products("float32"), *spotbench(steps, *pinned, "--out", str(folder / "d"))],
+            steps,
+        )
+    else:
+        ours["spotbench train, lean bfloat16 (computed in float32)"] = (
+            spotbench(steps, *pinned, "--out", str(folder / "c")),
+            steps,
+        )
+        few = max(starts + 50, steps // 10)
+        ours["spotbench train, lean bfloat16 (PyTorch's emulation)"] = (
+            [*products("torch"), *spotbench(few, *pinned, "--out", str(folder / "d"))],
+            few,
+        )
+    return plain | ours
 
 
 def timed(command: list[str], core: int) -> float:
@@ -158,18 +176,19 @@ def main() -> None:
     walls: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory(prefix="spotbench-sac-speed-") as tmp:
         for turn in range(repeats):
-            for name, command in commands(steps, starts, Path(tmp) / str(turn), args.sbx_python).items():
-                walls.setdefault(name, []).append(timed(command, args.core))
-                print(f"  {name}: {steps / walls[name][-1]:.1f} env steps/s", flush=True)
-    rates = {name: steps / min(w) for name, w in walls.items()}
+            for name, (command, n) in commands(steps, starts, Path(tmp) / str(turn), args.sbx_python).items():
+                walls.setdefault(name, []).append(timed(command, args.core) / n)
+                print(f"  {name}: {1 / walls[name][-1]:.1f} env steps/s", flush=True)
+    rates = {name: 1 / min(w) for name, w in walls.items()}
     plain = rates["plain SB3 SAC (float32)"]
     print(
         f"\nSAC, {steps} env steps per command ({starts} random first), start-up included, "
-        f"one core ({cpu_name()}), best of {repeats}:"
+        f"one core ({cpu_model()}), best of {repeats}:"
     )
-    print(f"{'command':44} {'env steps/s':>11} {'vs plain SB3':>12}")
+    float32 = rates["spotbench train, lean float32"]
+    print(f"{'command':55} {'env steps/s':>11} {'vs plain SB3':>12} {'time vs lean float32':>20}")
     for name, rate in rates.items():
-        print(f"{name:44} {rate:11.1f} {rate / plain:11.2f}x")
+        print(f"{name:55} {rate:11.1f} {rate / plain:11.2f}x {float32 / rate:19.2f}x")
 
     p = params_for("sac")
     assert isinstance(p, SACParams)
@@ -188,7 +207,7 @@ def main() -> None:
         print(f"  updates alone, {name}: {rate:.1f}/s, {rate / bound:.0%} of the {precision} bound")
     if args.json:
         record = {"steps": steps, "env_steps_per_s": rates, "update_flops": flops}
-        record |= {"matmul_flops_per_s": mm, "updates_alone_per_s": alone, "cpu": cpu_name()}
+        record |= {"matmul_flops_per_s": mm, "updates_alone_per_s": alone, "cpu": cpu_model()}
         Path(args.json).write_text(json.dumps(record, indent=2))
 
 

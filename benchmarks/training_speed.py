@@ -23,9 +23,10 @@ import time
 from pathlib import Path
 
 import torch
-from sac_speed import cpu_name, updates_per_s
+from sac_speed import updates_per_s
 
 from spotbench.envs.benchmark import measure
+from spotbench.machine import cpu_record, machine_line
 from spotbench.study.estimate import RATES_FILE
 from spotbench.train.rundir import write_json
 from spotbench.train.runner import train
@@ -65,10 +66,8 @@ def record(rows: dict[str, tuple[float, int]]) -> None:
     write_json(
         RATES_FILE,
         {
-            "machine": (
-                f"{os.cpu_count()}-core {platform.machine()} ({cpu_name()}), "
-                f"Python {platform.python_version()}, torch {torch.__version__}"
-            ),
+            "machine": f"{machine_line()}, Python {platform.python_version()}, torch {torch.__version__}",
+            "cpu": cpu_record(),
             "source": "benchmarks/training_speed.py --record",
             "train": {
                 algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()

@@ -14,6 +14,7 @@ import pytest
 
 import spotbench
 from spotbench.envs.config import EnvConfig, env_config_for
+from spotbench.machine import cpu_flags
 from spotbench.robot import spec as robot
 from spotbench.sim.config import PhysicsConfig
 from spotbench.train.fingerprint import (
@@ -47,6 +48,44 @@ def test_the_env_fingerprint_is_the_same_in_another_process(default_env):
     code = "from spotbench.train.fingerprint import compute_env_fingerprint as f; print(f())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == default_env
+
+
+def _avx2_software_path() -> dict[str, str]:
+    """Environment variables that make a new process's libraries take the kernels of an AVX2-only
+    CPU (an AMD EPYC up to Zen 3): OpenBLAS's Haswell kernels, numpy's dispatch without X86_V4."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    above_avx2 = [f for f in __cpu_dispatch__ if f != "X86_V3" and __cpu_features__.get(f)]
+    return {"OPENBLAS_CORETYPE": "Haswell"} | ({"NPY_DISABLE_CPU_FEATURES": " ".join(above_avx2)} if above_avx2 else {})
+
+
+@pytest.mark.skipif(not {"avx2", "fma"} <= cpu_flags(), reason="the AVX2 kernels need an x86 CPU with AVX2 and FMA")
+def test_the_env_fingerprint_is_the_same_with_an_avx2_cpus_kernels(default_env):
+    """Issue #30: before spotbench.fused, an AMD EPYC (AVX2 only) got 939ef78e32c37f4b, what this
+    test's process got too under OPENBLAS_CORETYPE=Haswell; now every x86 CPU computes the env
+    to the same bits."""
+    import os
+
+    code = "from spotbench.train.fingerprint import compute_env_fingerprint as f; print(f())"
+    env = os.environ | _avx2_software_path()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True, env=env)
+    assert out.stdout.strip() == default_env
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        pytest.param(lambda c: replace(c, reward=replace(c.reward, slip=0.5001)), id="a reward weight"),
+        pytest.param(lambda c: replace(c, gait=replace(c.gait, clearance=0.0401)), id="a gait parameter"),
+        pytest.param(lambda c: replace(c, terrain=replace(c.terrain, amplitude=0.0301)), id="the rough ground"),
+        pytest.param(
+            lambda c: replace(c, randomization=replace(c.randomization, foot_friction=(0.8, 1.5001))),
+            id="a randomization range",
+        ),
+    ],
+)
+def test_the_env_fingerprint_changes_with_any_real_change_of_the_env(default_env, change):
+    assert compute_env_fingerprint(change(EnvConfig())) != default_env
 
 
 def test_the_env_fingerprint_changes_with_the_physics(default_env):

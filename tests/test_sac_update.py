@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from spotbench.train.builders import build
+from spotbench.train.precision import fast_bfloat16
 from spotbench.train.spec import TrainSpec
 
 STEPS = 3
@@ -127,3 +128,69 @@ def test_a_runs_config_records_the_precision_it_trained_at(tmp_path):
     assert (sb3["update"], sb3["precision"]) == ("sb3", "float32")
     assert main([*common, "--set", "update=sb3", "--set", "precision=bfloat16", "--out", str(tmp_path / "x")]) == 2
     assert main([*common, "--set", "precision=half", "--out", str(tmp_path / "y")]) == 2
+
+
+needs_native_bf16 = pytest.mark.skipif(
+    not fast_bfloat16("cpu"),
+    reason="compares with the native bfloat16 product, which this CPU lacks",
+)
+
+
+@needs_native_bf16
+@pytest.mark.parametrize("shape", [(256, 256, 256), (768, 256, 256), (256, 270, 256)])
+def test_a_bfloat16_product_computed_in_float32_is_the_native_one_up_to_the_order_of_its_sums(shape):
+    """Issue #30. Each entry of the two differs only where the float32 sums, taken in another
+    order, fall on opposite sides of a bfloat16 rounding boundary: by at most one bfloat16 step
+    (2^-8 relative) plus the float32 sums' own error (m * 2^-24 of the sum of |a_i b_i|)."""
+    from spotbench.train.sac_update import bfloat16_in_float32
+
+    n, m, p = shape
+    generator = torch.Generator().manual_seed(n + m)
+    a = torch.randn(n, m, generator=generator).bfloat16()
+    b = torch.randn(m, p, generator=generator).bfloat16()
+    native = torch.mm(a, b).float()
+    ours = bfloat16_in_float32(a.unsqueeze(0), b.unsqueeze(0))[0].float()
+    scale = a.float().abs() @ b.float().abs()
+    bound = 2.0**-8 * (native.abs() + ours.abs()) + m * 2.0**-24 * scale
+    assert bool(((native - ours).abs() <= bound).all())
+    assert float((native != ours).float().mean()) < 1e-3  # nearly every entry is the same number
+
+
+@needs_native_bf16
+def test_the_bfloat16_update_computed_in_float32_takes_the_native_ones_steps(filled, monkeypatch):
+    """The whole lean update with its bfloat16 products computed in float32 (what a CPU without
+    native bfloat16 runs) against the native products, from one state: the same steps to
+    bfloat16's rounding."""
+    from spotbench.train.precision import BF16_PRODUCTS_VARIABLE, emulated_bfloat16
+
+    model, state = filled
+    model.policy.load_state_dict(state["policy"])
+    initial = _params(model)
+    emulated_bfloat16.cache_clear()
+    native = _after(model, state, "lean", "bfloat16")
+    monkeypatch.setenv(BF16_PRODUCTS_VARIABLE, "float32")
+    emulated_bfloat16.cache_clear()
+    try:
+        assert emulated_bfloat16()
+        computed = _after(model, state, "lean", "bfloat16")
+    finally:
+        monkeypatch.delenv(BF16_PRODUCTS_VARIABLE)
+        emulated_bfloat16.cache_clear()
+    moved = torch.cat([(r - i).flatten() for r, i in zip(native, initial)])
+    moved_ours = torch.cat([(r - i).flatten() for r, i in zip(computed, initial)])
+    assert float(torch.nn.functional.cosine_similarity(moved, moved_ours, dim=0)) > 0.999
+    assert moved_ours.norm() == pytest.approx(float(moved.norm()), rel=0.01)
+
+
+def test_an_unknown_bfloat16_products_setting_is_refused_in_one_line(monkeypatch):
+    from spotbench.errors import UsageError
+    from spotbench.train.precision import BF16_PRODUCTS_VARIABLE, emulated_bfloat16
+
+    monkeypatch.setenv(BF16_PRODUCTS_VARIABLE, "fast")
+    emulated_bfloat16.cache_clear()
+    try:
+        with pytest.raises(UsageError, match=r"SPOTBENCH_BFLOAT16_PRODUCTS='fast': choose one of float32, torch"):
+            emulated_bfloat16()
+    finally:
+        monkeypatch.delenv(BF16_PRODUCTS_VARIABLE)
+        emulated_bfloat16.cache_clear()

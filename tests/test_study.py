@@ -25,7 +25,7 @@ from spotbench.study.deadline import Deadline, estimated_s, left_to_train
 from spotbench.study.estimate import load_rates
 from spotbench.study.executor import LocalExecutor
 from spotbench.study.runner import plan, run_study, unfinished
-from spotbench.study.spec import make_spec
+from spotbench.study.spec import PRESETS, make_spec
 
 TINY = {
     "algos": ("ars", "ppo"),
@@ -81,7 +81,7 @@ def test_killed_study_reruns_to_completion_without_touching_finished_runs(tmp_pa
     study = tmp_path / "study"
     spec = dict(TINY, seeds=3, steps=1200)
     code = (
-        "from spotbench.study.runner import run_study; from spotbench.study.spec import make_spec; "
+        "from spotbench.study.runner import run_study; from spotbench.study.spec import PRESETS, make_spec; "
         f"run_study(make_spec('quick', **{spec!r}), {str(study)!r}, progress=False)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code])
@@ -221,6 +221,26 @@ def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
     (job.out_dir / "checkpoint" / "state.json").write_text(json.dumps({"env_steps": 225_000, "wall_s": 1.0}))
     assert left_to_train(job).steps == 75_000
     assert estimated_s(job, rates) < 0.3 * whole  # a quarter of the training left
+
+
+def test_the_plan_says_when_its_rates_are_another_cpus_and_when_this_one_lacks_a_pinned_precision(tmp_path):
+    from spotbench.study.estimate import format_plan
+
+    spec = PRESETS["verdict"]
+    jobs, rates = plan(spec, tmp_path), load_rates()
+    assert rates.cpu is not None and rates.cpu["model"] and "avx512f" in rates.cpu["flags"]
+    same = format_plan(spec, jobs, tmp_path, rates, 2, 2, cpu=rates.cpu)
+    assert "note:" not in same
+    amd = {"model": "AMD EPYC 7B13 64-Core Processor", "flags": ["avx2", "fma"]}
+    notes = format_plan(spec, jobs, tmp_path, rates, 2, 2, cpu=amd).splitlines()[-2:]
+    assert notes[0].startswith(f"note: the rates were measured on {rates.cpu['model']} (AVX-512, native bfloat16)")
+    assert "not on this CPU, AMD EPYC 7B13 64-Core Processor (AVX2, no native bfloat16)" in notes[0]
+    assert "benchmarks/training_speed.py --record" in notes[0]
+    assert notes[1].startswith("note: this CPU has no native bfloat16 and the spec pins sac to it")
+    without_sac = format_plan(spec, jobs, tmp_path, rates, 2, 2, cpu=amd, only=["ars", "ppo"])
+    assert "the spec pins" not in without_sac and "not on this CPU" in without_sac
+    unpinned = format_plan(PRESETS["quick"], plan(PRESETS["quick"], tmp_path / "q"), tmp_path, rates, 2, 2, cpu=amd)
+    assert "no native bfloat16 and the spec pins" not in unpinned
 
 
 def test_stop_after_on_the_command_line_says_what_is_left(tmp_path, capsys):

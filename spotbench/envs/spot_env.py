@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from spotbench.envs.config import REWARD_TERMS, EnvConfig, TerminationConfig, scenario
+from spotbench.fused import sum_of_squares
 from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
 from spotbench.robot import spec
@@ -93,8 +94,8 @@ def step_metrics(state: RobotState, ctx: StepContext) -> dict[str, float]:
         "roll": roll,
         "pitch": pitch,
         "tilt": abs(roll) + abs(pitch),
-        "joint_acc_sq": float(qdd @ qdd),
-        "action_sq": float(a @ a),
+        "joint_acc_sq": sum_of_squares(qdd),  # qdd @ qdd, the same bits on every CPU (spotbench.fused)
+        "action_sq": sum_of_squares(a),
         "slip_speed": float(state.foot_slip.sum()),
         "stance_feet": int(state.foot_contact.sum()),
         "mech_power": ctx.servo_work / ctx.dt,
@@ -223,7 +224,7 @@ class SpotMicroEnv(gym.Env):
         self._state = state
         metrics = step_metrics(state, self._context(previous, a, work))
         change = a - self._action
-        metrics["action_change_sq"] = float(change @ change)
+        metrics["action_change_sq"] = sum_of_squares(change)
         self._action = a
         fell = has_fallen(state, metrics, cfg.termination)
         joint_violation = joint_limit_violated(state, cfg.termination)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spotbench.fused import transpose_times
 from spotbench.robot import spec
 
 GRAVITY = np.array([0.0, 0.0, -spec.GRAVITY])
@@ -69,8 +70,8 @@ class Imu:
         white = rng.standard_normal(8)
         out = np.empty(8)
         out[0:2] = roll_pitch(rotation)
-        out[2:5] = rotation.T @ angular_velocity + self.gyro_bias
-        out[5:8] = rotation.T @ (linear_acceleration - GRAVITY) + self.accel_bias
+        out[2:5] = transpose_times(rotation, angular_velocity) + self.gyro_bias  # rotation.T @ w, on any CPU
+        out[5:8] = transpose_times(rotation, linear_acceleration - GRAVITY) + self.accel_bias
         white *= self._scale
         out += white
         return out

@@ -16,7 +16,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from spotbench.machine import FAST_BF16_CPU_FLAGS, cpu_record, describe
 from spotbench.study.jobs import Job, is_done
 from spotbench.study.spec import StudySpec
 from spotbench.train.hyperparams import ARSParams, PPOParams, SACParams, params_for
@@ -33,6 +35,8 @@ class Rates:
     """algorithm -> (environment workers, training env steps/s) as measured."""
     evaluation: dict[str, float]
     """terrain -> single-core env steps/s."""
+    cpu: dict[str, Any] | None = None
+    """The CPU they were measured on (spotbench.machine.cpu_record), None where not recorded."""
 
     def train_core_s_per_step(self, algo: str) -> float:
         workers, rate = self.train[algo]
@@ -46,6 +50,7 @@ def load_rates(path: Path = RATES_FILE) -> Rates:
         source=data["source"],
         train={algo: (int(v["workers"]), float(v["env_steps_per_s"])) for algo, v in data["train"].items()},
         evaluation={terrain: float(v) for terrain, v in data["eval_env_steps_per_s"].items()},
+        cpu=data.get("cpu"),
     )
 
 
@@ -140,9 +145,11 @@ def format_plan(
     slots: int,
     cluster_cpus: Sequence[int] = DEFAULT_CLUSTER_CPUS,
     only: Sequence[str] | None = None,
+    cpu: dict[str, Any] | None = None,
 ) -> str:
     """The dry-run report, as printed: `cores` and `slots` are this machine's and its local
-    executor's jobs at a time; `only`, the algorithms selected to run now (study --only)."""
+    executor's jobs at a time; `only`, the algorithms selected to run now (study --only); `cpu`,
+    this machine's CPU (default: spotbench.machine.cpu_record())."""
     todo = [job for job in jobs if not is_done(job)]
     costs = [job_cost(job, rates) for job in todo]
     runs = [job for job in jobs if job.algo != "open-loop"]
@@ -224,4 +231,24 @@ def format_plan(
         longest = max(costs, key=lambda c: c.wall_s)
         lines.append(f"  (never less than the longest job, {longest.job.label}: {duration(longest.wall_s)})")
     lines.append(f"rates: {rates.source}; measured on {rates.machine}")
-    return "\n".join(lines)
+    return "\n".join(lines + machine_notes(spec, algos, rates, cpu or cpu_record()))
+
+
+def machine_notes(spec: StudySpec, algos: Sequence[str], rates: Rates, cpu: dict[str, Any]) -> list[str]:
+    """What the plan's times cannot know: that the rates come from another CPU than this one, and
+    that this CPU has no native bfloat16 for a precision the spec pins."""
+    notes = []
+    if rates.cpu != cpu:
+        measured = describe(rates.cpu) if rates.cpu else "a CPU they do not name"
+        notes.append(
+            f"note: the rates were measured on {measured}, not on this CPU, {describe(cpu)}: the times above are "
+            "that CPU's; `python benchmarks/training_speed.py --record` measures this one's"
+        )
+    pinned = [a for a in algos if spec.hyperparams.get(a, {}).get("precision") == "bfloat16"]
+    if pinned and not set(cpu.get("flags", ())) & FAST_BF16_CPU_FLAGS:
+        notes.append(
+            f"note: this CPU has no native bfloat16 and the spec pins {', '.join(pinned)} to it: its bfloat16 "
+            "products are computed in float32 from bfloat16 operands here (the same numbers up to the order of "
+            "the sums, at about float32's speed)"
+        )
+    return notes

@@ -44,7 +44,7 @@ import torch
 from stable_baselines3 import SAC
 
 from spotbench.train.precision import PRECISION_DTYPES
-from spotbench.train.sac_update import caps_batch, train_lean
+from spotbench.train.sac_update import Caps, caps_batch, train_lean
 
 UPDATES = ("sb3", "lean")
 
@@ -139,7 +139,8 @@ class SmoothSAC(SAC):
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         self._update_learning_rate(optimizers + ([self.ent_coef_optimizer] if self.ent_coef_optimizer else []))
         with torch.no_grad():
-            logs = train_lean(self, gradient_steps, batch_size, PRECISION_DTYPES[self.precision])
+            caps = Caps(self.temporal_smoothness, self.spatial_smoothness, self.spatial_sigma)
+            logs = train_lean(self, caps, gradient_steps, batch_size, PRECISION_DTYPES[self.precision])
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         for name, value in logs.items():

@@ -30,15 +30,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import NamedTuple
 
 import numpy as np
 import torch
+from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from torch import Tensor, nn
 
-if TYPE_CHECKING:
-    from spotbench.train.sac import SmoothSAC
+from spotbench.train.precision import emulated_bfloat16
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 """SB3's clamp of the actor's log-std (stable_baselines3.sac.policies)."""
@@ -79,10 +79,34 @@ Grads = list[tuple[Tensor, Tensor]]
 """Per layer, the stacked weight and bias gradients: (K, out, in) and (K, out)."""
 
 
-def _bmm(a: Tensor, b: Tensor) -> Tensor:
+class Caps(NamedTuple):
+    """SmoothSAC's CAPS terms (spotbench.train.sac): the weights of the temporal and spatial
+    penalties and the spatial perturbation's scale."""
+
+    temporal: float
+    spatial: float
+    sigma: float
+
+
+def _mm(a: Tensor, b: Tensor) -> Tensor:
     """Batched product of (K, n, m) by (K, m, p); for K = 1 a plain product, which oneDNN runs
     faster than a batch of one."""
     return torch.mm(a[0], b[0]).unsqueeze(0) if a.shape[0] == 1 else torch.bmm(a, b)
+
+
+def bfloat16_in_float32(a: Tensor, b: Tensor) -> Tensor:
+    """The bfloat16 product of bfloat16 `a` and `b` as a native one is defined (bfloat16 operands,
+    float32 products and sums, the result rounded to bfloat16), computed with float32 arithmetic:
+    the same numbers up to the order of the sums, at float32's speed where PyTorch's emulation of
+    bfloat16 runs 40 times slower (spotbench.train.precision)."""
+    return _mm(a.float(), b.float()).to(torch.bfloat16)
+
+
+def _bmm(a: Tensor, b: Tensor) -> Tensor:
+    """_mm, with bfloat16 products computed by bfloat16_in_float32 where the CPU would emulate them."""
+    if a.dtype == torch.bfloat16 and a.device.type == "cpu" and emulated_bfloat16():
+        return bfloat16_in_float32(a, b)
+    return _mm(a, b)
 
 
 def _relu_grad(grad: Tensor, output: Tensor) -> Tensor:
@@ -157,7 +181,7 @@ class Actor:
     """SB3's squashed-Gaussian actor (latent MLP, mean head, log-std head) as one stacked MLP
     whose last layer is both heads side by side."""
 
-    def __init__(self, model: SmoothSAC, dtype: torch.dtype) -> None:
+    def __init__(self, model: SAC, dtype: torch.dtype) -> None:
         actor = model.actor
         if model.use_sde or not isinstance(actor.mu, nn.Linear):
             raise ValueError("the lean SAC update supports SB3's plain Gaussian actor only (no gSDE, no clipped mean)")
@@ -220,7 +244,7 @@ class Squashed:
 class Critics:
     """SB3's twin critics (or their targets) as one stacked MLP on [observation, action]."""
 
-    def __init__(self, model: SmoothSAC, target: bool, dtype: torch.dtype) -> None:
+    def __init__(self, model: SAC, target: bool, dtype: torch.dtype) -> None:
         critic = model.critic_target if target else model.critic
         self.nets = [_linears(q, "critic") for q in critic.q_networks]
         self.net = StackedMLP([list(layer) for layer in zip(*(_params(n) for n in self.nets))], dtype)
@@ -245,7 +269,7 @@ def _clamp_mask(raw: Tensor) -> Tensor:
     return ((raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX)).to(raw.dtype)
 
 
-def sac_step(model: SmoothSAC, data, dtype: torch.dtype) -> dict[str, Tensor]:  # noqa: ANN001 (SB3 samples)
+def sac_step(model: SAC, data, dtype: torch.dtype) -> dict[str, Tensor]:  # noqa: ANN001 (SB3 samples)
     """One SB3 SAC gradient step on a replay batch: entropy coefficient, critics, actor, in SB3's
     order with its random draws. Returns the losses (tensors; nothing here waits on .item())."""
     assert model.log_ent_coef is not None and model.ent_coef_optimizer is not None
@@ -285,7 +309,7 @@ def sac_step(model: SmoothSAC, data, dtype: torch.dtype) -> dict[str, Tensor]:  
     return {"ent_coef": ent_coef, "ent_coef_loss": ent_coef_loss, "critic_loss": critic_loss, "actor_loss": actor_loss}
 
 
-def polyak(model: SmoothSAC) -> None:
+def polyak(model: SAC) -> None:
     """The target critics' soft update, SB3's arithmetic in two fused calls."""
     with torch.no_grad():
         targets, params = list(model.critic_target.parameters()), list(model.critic.parameters())
@@ -293,7 +317,7 @@ def polyak(model: SmoothSAC) -> None:
         torch._foreach_add_(targets, params, alpha=model.tau)
 
 
-def caps_batch(model: SmoothSAC, batch_size: int) -> tuple[Tensor, Tensor]:
+def caps_batch(model: SAC, batch_size: int) -> tuple[Tensor, Tensor]:
     """A batch of one-step transitions (observations, next observations), filtered, even from an
     n-step buffer: CAPS compares consecutive states."""
     buffer = model.replay_buffer
@@ -303,17 +327,17 @@ def caps_batch(model: SmoothSAC, batch_size: int) -> tuple[Tensor, Tensor]:
     return data.observations, data.next_observations
 
 
-def caps_step(model: SmoothSAC, obs: Tensor, next_obs: Tensor, dtype: torch.dtype) -> Tensor:
+def caps_step(model: SAC, caps: Caps, obs: Tensor, next_obs: Tensor, dtype: torch.dtype) -> Tensor:
     """One actor step on the CAPS loss (SmoothSAC.smoothness_loss's terms): the deterministic
     actions of a state, its successor and its perturbed copy, in one forward pass. Returns the loss."""
     batch = obs.shape[0]
-    near = obs + model.spatial_sigma * torch.randn_like(obs)
+    near = obs + caps.sigma * torch.randn_like(obs)
     actor = Actor(model, dtype)
     mean, _, _, cache = actor.forward(torch.cat([obs, next_obs, near]))
     action = torch.tanh(mean)
     a, a_next, a_near = action[:batch], action[batch : 2 * batch], action[2 * batch :]
     d_next, d_near = a - a_next, a - a_near
-    w_t, w_s = model.temporal_smoothness, model.spatial_smoothness
+    w_t, w_s = caps.temporal, caps.spatial
     loss = w_t * d_next.pow(2).sum(1).mean() + w_s * d_near.pow(2).sum(1).mean()
     g_next, g_near = 2 * w_t * d_next / batch, 2 * w_s * d_near / batch
     g_action = torch.cat([g_next + g_near, -g_next, -g_near])
@@ -322,7 +346,7 @@ def caps_step(model: SmoothSAC, obs: Tensor, next_obs: Tensor, dtype: torch.dtyp
     return loss
 
 
-def train_lean(model: SmoothSAC, gradient_steps: int, batch_size: int, dtype: torch.dtype) -> dict[str, float]:
+def train_lean(model: SAC, caps: Caps, gradient_steps: int, batch_size: int, dtype: torch.dtype) -> dict[str, float]:
     """SmoothSAC.train's work for update 'lean': `gradient_steps` SAC steps, then as many CAPS
     steps (SmoothSAC's order). Returns the mean of each loss for the logger."""
     buffer = model.replay_buffer
@@ -334,7 +358,7 @@ def train_lean(model: SmoothSAC, gradient_steps: int, batch_size: int, dtype: to
             polyak(model)
         for name, value in losses.items():
             logs.setdefault(name, []).append(value.detach().reshape(()))
-    if model.temporal_smoothness > 0 or model.spatial_smoothness > 0:
+    if caps.temporal > 0 or caps.spatial > 0:
         for _ in range(gradient_steps):
-            logs.setdefault("smoothness_loss", []).append(caps_step(model, *caps_batch(model, batch_size), dtype))
+            logs.setdefault("smoothness_loss", []).append(caps_step(model, caps, *caps_batch(model, batch_size), dtype))
     return {name: float(torch.stack(values).mean()) for name, values in logs.items()}

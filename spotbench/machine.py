@@ -1,0 +1,60 @@
+"""Which CPU this is, in the terms that change what spotbench measures: its model, and the
+features that decide its speed and its last bits (AVX-512, AMX, native bfloat16). Measured
+rates (spotbench/study/rates.json) record it, so that a dry run on another CPU can say that the
+times it prints are another machine's. No torch and no PyBullet here: the dry run reads it.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+FAST_BF16_CPU_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
+"""Either one multiplies bfloat16 natively (Intel Sapphire Rapids and later, AMD Zen 4 and later)."""
+NOTABLE_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16")
+"""The feature flags a record of the CPU keeps: what picks the kernels of numpy's OpenBLAS and of
+PyTorch, and whether bfloat16 is native."""
+
+
+@cache
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (Linux /proc/cpuinfo; empty elsewhere)."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.is_file():
+        return frozenset()
+    for line in cpuinfo.read_text().splitlines():
+        if line.startswith("flags"):
+            return frozenset(line.split(":", 1)[1].split())
+    return frozenset()
+
+
+@cache
+def cpu_model() -> str:
+    """The CPU's model name (Linux), else the processor string Python has, else the architecture."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
+def cpu_record() -> dict[str, Any]:
+    """This CPU as rates.json records it: {"model": ..., "flags": [the NOTABLE_FLAGS it has]}."""
+    return {"model": cpu_model(), "flags": [f for f in NOTABLE_FLAGS if f in cpu_flags()]}
+
+
+def describe(record: dict[str, Any]) -> str:
+    """'Intel(R) Xeon(R) Processor (AVX-512, native bfloat16)' for a cpu_record()."""
+    flags = set(record.get("flags", ()))
+    simd = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
+    bf16 = "native bfloat16" if flags & FAST_BF16_CPU_FLAGS else "no native bfloat16"
+    return f"{record.get('model', 'an unrecorded CPU')} ({simd}, {bf16})"
+
+
+def machine_line() -> str:
+    """'2-core x86_64 (Intel(R) Xeon(R) Processor)': the machine a measurement ran on."""
+    return f"{os.cpu_count()}-core {platform.machine()} ({cpu_model()})"
