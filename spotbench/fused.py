@@ -7,7 +7,7 @@ accelerations, 14 actions) the AVX-512 kernels (SkylakeX and later, the developm
 order with fused multiply-adds, while the AVX2 kernels (Haswell, Zen: any AMD EPYC up to Zen 3)
 round each product before adding it. The results differ in the last bit in about half of all
 products, and the env's trajectories with them (issue #30: the env fingerprint of an AMD machine,
-939ef78e32c37f4b, is what this box gives under OPENBLAS_CORETYPE=Haswell; benchmarks/blas_kernels.py
+939ef78e32c37f4b, is what this box gives under OPENBLAS_CORETYPE=Haswell; benchmarks/cpu_agreement.py
 shows both kernels beside this module on one machine). An IEEE fused multiply-add is defined to
 the bit (the exact a*b + c, rounded once), so this chain gives every CPU, with or without FMA
 hardware, exactly what the AVX-512 kernels gave the committed studies.

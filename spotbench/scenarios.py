@@ -25,6 +25,13 @@ def parse_scenario(name: str) -> tuple[str, str]:
     return terrain, sensing
 
 
+def paper_order(name: str) -> tuple[int, int]:
+    """A sort key that puts scenarios in the order of the paper's Figure 2 panels: flat-contact,
+    flat-no-contact, rough-contact, rough-no-contact."""
+    terrain, sensing = parse_scenario(name)
+    return TERRAINS.index(terrain), SENSING.index(sensing)
+
+
 def other_terrain(terrain: str) -> str:
     """The terrain a policy did not train on (Figure 5's transfer condition)."""
     return TERRAINS[1 - TERRAINS.index(terrain)]

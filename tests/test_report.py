@@ -622,3 +622,61 @@ def test_the_budget_table_gives_the_env_steps_each_cell_used(tmp_path):
     assert "| ARS | flat-contact | 2 | 25,700 to 30,000 |" in text
     assert "| PPO | flat-contact | 2 | 30,000 |" in text
     assert "| open-loop gait | flat-contact | — | — |" in text
+
+
+LOSS_WITHOUT_CONTACTS = {"ars": 5.0, "sac": 10.0, "ppo": 30.0}
+
+
+def _sensed_rough_study(root: Path, loss: dict[str, float]) -> Path:
+    """Rough ground trained with and without contacts; each run without them scores `loss` less."""
+    study = make_study(
+        root,
+        spec_changes={"terrains": ["rough"], "sensing": ["contact", "no-contact"], "final_episodes_by_terrain": {}},
+    )
+    for folder in [study / "open-loop", *(study / "runs" / algo for algo in ALGOS)]:
+        for scenario in ("rough-contact", "rough-no-contact"):
+            shutil.copytree(folder / "flat-contact", folder / scenario)
+            for seed_dir in [p for p in (folder / scenario).glob("seed*")] or [folder / scenario]:
+                algo = "open-loop" if folder.name == "open-loop" else folder.name
+                seed = int(seed_dir.name[4:]) if seed_dir.name.startswith("seed") else 0
+                values = _summary(algo, seed, "rough")
+                if scenario == "rough-no-contact" and algo != "open-loop":
+                    values["return_mean"] -= loss[algo]
+                _write_eval(seed_dir, f"{scenario}-randomized", values)
+        shutil.rmtree(folder / "flat-contact")
+    return study
+
+
+def test_contact_sensing_is_valued_pair_by_pair_and_the_ppo_claim_is_judged(tmp_path):
+    from spotbench.report.sensing import contact_claim
+
+    study = _sensed_rough_study(tmp_path / "study", LOSS_WITHOUT_CONTACTS)
+    text = _report(study)
+    section = text.split("## What contact sensing is worth", 1)[1].split("\n## ", 1)[0]
+    assert "| rough | PPO | 3 | 30.0 [30.0, 30.0] | 1.00 [" in section
+    assert "| rough | ARS | 3 | 5.00 [5.00, 5.00] |" in section
+    assert "| rough | open-loop gait | — | 0 | — |" in section  # the same episodes in both scenarios
+    row = contact_claim(load_study(study))
+    assert row is not None and row.verdict.startswith("supported")
+    assert row.probabilities == (
+        "P(PPO loses more than ARS) = 1.00 [1.00, 1.00]",
+        "P(PPO loses more than SAC) = 1.00 [1.00, 1.00]",
+    )
+    assert "PPO degrades most without contact sensing" in text.split("## Summary", 1)[1].split("## ", 1)[0]
+    rough = claim_row(load_study(study), CLAIMS[5])  # SAC best on rough ground: judged under each sensing
+    assert [p.split(" = ")[0] for p in rough.probabilities] == [
+        "P(SAC better than ARS) in rough-contact",
+        "P(SAC better than ARS) in rough-no-contact",
+        "P(SAC better than PPO) in rough-contact",
+        "P(SAC better than PPO) in rough-no-contact",
+    ]
+    other = _sensed_rough_study(tmp_path / "other", {"ars": 30.0, "sac": 10.0, "ppo": 5.0})
+    assert contact_claim(load_study(other)).verdict.startswith("contradicted")
+
+
+def test_a_study_with_one_sensing_per_terrain_has_no_contact_section(tmp_path):
+    from spotbench.report.sensing import contact_claim
+
+    study = make_study(tmp_path / "study")
+    assert "What contact sensing is worth" not in _report(study)
+    assert contact_claim(load_study(study)) is None

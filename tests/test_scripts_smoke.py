@@ -12,6 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = {
+    "benchmarks/cpu_agreement.py": ["--smoke"],
     "benchmarks/deploy_step.py": ["--smoke"],
     "benchmarks/engines_agree.py": ["--smoke"],
     "benchmarks/env_throughput_against.py": ["--smoke"],

@@ -93,7 +93,14 @@ CLAIMS = (
         "ARS uses the least energy (normalized to ARS = 1)", "ARS 1.0, SAC 1.5, PPO 2.5", "ars", METRIC["energy"], "all"
     ),
     Claim("SAC moves its joints most smoothly", "SAC 0.8, ARS 1.2, PPO 2.2", "sac", METRIC["smoothness"], "all"),
-    Claim("SAC performs best on rough terrain", "SAC highest (Fig. 5)", "sac", METRIC["return_mean"], "rough"),
+    Claim(
+        "SAC performs best on rough terrain, with and without contact sensing",
+        "SAC highest (Fig. 5)",
+        "sac",
+        METRIC["return_mean"],
+        "rough",
+        True,
+    ),
     Claim("ARS converges fastest", "ARS fastest in all panels of Fig. 2", "ars", CURVE_RETURN, "all"),
 )
 

@@ -16,7 +16,7 @@ from typing import Any
 
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
-from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, parse_scenario
+from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, paper_order, parse_scenario
 from spotbench.study.layout import Session, load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
 from spotbench.train.rundir import RunDir
@@ -65,7 +65,9 @@ class StudyData:
 
     @property
     def scenarios(self) -> list[str]:
-        return self.spec.scenarios
+        """The study's scenarios in the order of the paper's Figure 2: flat before rough, with
+        contact sensing before without."""
+        return sorted(self.spec.scenarios, key=paper_order)
 
     def scores(self, algo: str, scenario: str, condition: str, metric: str) -> list[float]:
         """One value per finished run that was evaluated in `condition`: its summary's `metric`
