@@ -10,7 +10,10 @@ measurement share episodes by accident and none shares them with training:
   scripts/ablation.py), never seen during training or by its curves;
 - STUDY: the study's post-training evaluation across scenarios (`spotbench evaluate`);
 - SIM2SIM: a policy and the open-loop gait in both physics engines (`spotbench sim2sim`), the same
-  seeds in each (one seed draws the same ground, physics and noise in PyBullet and in MuJoCo).
+  seeds in each (one seed draws the same ground, physics and noise in PyBullet and in MuJoCo);
+- STRESS: a policy and the open-loop gait under the stress suite's perturbations beyond training
+  (`spotbench stress`), the same seeds at every level of every family, so that each level is
+  paired with the nominal and with the gait.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ LEARNING_CURVE = 1_000_000
 HELD_OUT = 2_000_000
 STUDY = 3_000_000
 SIM2SIM = 4_000_000
+STRESS = 5_000_000
 
 
 def block(base: int, episodes: int) -> list[int]:

@@ -23,6 +23,7 @@ SMOKE = {
     "scripts/learning_check.py": ["--smoke"],
     "scripts/readme_verdict.py": ["--smoke"],
     "scripts/sac_diagnostics.py": ["--smoke"],
+    "scripts/stress_pilot.py": ["--smoke"],
 }
 SLOW = {"benchmarks/sac_speed.py", "scripts/readme_verdict.py"}
 """Over ~20 s on a busy 2-core machine."""

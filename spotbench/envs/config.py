@@ -21,6 +21,7 @@ from spotbench.errors import UsageError
 from spotbench.gait.bezier import GaitConfig
 from spotbench.scenarios import parse_scenario
 from spotbench.sim.config import DEFAULT_ENGINE, ENGINES, PhysicsConfig, TerrainConfig, check_engine
+from spotbench.sim.perturbations import PerturbationConfig
 from spotbench.sim.randomization import RandomizationConfig
 from spotbench.sim.sensors import NoiseConfig
 
@@ -101,6 +102,10 @@ class EnvConfig:
     """The physics engine (spotbench.sim.config.ENGINES): "pybullet", the default, or "mujoco".
     The same robot, servo chip, sensors, randomization, terrain, reward and termination in both;
     nothing above spotbench.sim knows which one runs."""
+    perturbations: PerturbationConfig = field(default_factory=PerturbationConfig)
+    """Stress perturbations beyond the training distribution (spotbench.sim.perturbations), all off
+    by default: delays, stuck readings, weak servos, low battery, payload, shifted centre of mass,
+    low friction, rougher ground, pushes."""
 
     def __post_init__(self) -> None:
         check_engine(self.engine)

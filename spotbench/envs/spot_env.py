@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from spotbench.envs.config import REWARD_TERMS, EnvConfig, TerminationConfig, scenario
+from spotbench.envs.delays import DelayLine, StuckReadings
 from spotbench.fused import sum_of_squares
 from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
@@ -28,6 +29,7 @@ from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
 from spotbench.sim.engine import make_world
+from spotbench.sim.perturbations import PERTURBATION_STREAM, Pushes, physics_draw, scaled_noise, scaled_terrain
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
 from spotbench.sim.state import RobotState
 
@@ -127,6 +129,18 @@ def _info(terms: dict[str, float], metrics: dict[str, float], fell: bool, joint_
     return {"reward_terms": terms, "metrics": metrics, "fell": fell, "joint_violation": joint_violation}
 
 
+def _sensor_mask(config: EnvConfig) -> np.ndarray:
+    """Which observation values are sensor readings (what a stuck sensor holds): all but the gait's
+    own phase clock and the previous action, which the controller knows without sensing."""
+    mask = np.ones(
+        observation_dim(config.contact_sensing, config.joint_observations, config.last_action_observation), bool
+    )
+    mask[IMU_DIM : IMU_DIM + NUM_LEGS] = False
+    if config.last_action_observation:
+        mask[-ACTION_DIM:] = False
+    return mask
+
+
 class SpotMicroEnv(gym.Env):
     """SpotMicro trotting forward (+x) under a policy that modulates a Bezier gait.
 
@@ -156,18 +170,30 @@ class SpotMicroEnv(gym.Env):
         self.dt = cfg.control_dt
         """Control period in seconds (one env step)."""
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
-        self.world = make_world(cfg.engine, cfg.terrain, cfg.physics, gui=render_mode == "human")
+        p = cfg.perturbations
+        terrain = scaled_terrain(cfg.terrain, p.rough_amplitude_scale)
+        self.world = make_world(cfg.engine, terrain, cfg.physics, gui=render_mode == "human", perturbations=p)
         self.gait = BezierGait(cfg.gait)
         self.action_filter = ActionFilter(cfg.gait.action_filter_hz, cfg.control_dt, ACTION_DIM)
-        self.imu = Imu(cfg.noise)
+        self.imu = Imu(scaled_noise(cfg.noise, p.imu_noise_scale))
         low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations, cfg.last_action_observation)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-        self._draw = randomization.nominal_draw(
+        self._nominal_draw = randomization.nominal_draw(
             self.world.nominal_masses, self.world.foot_links, spec.NOMINAL_BATTERY_VOLTAGE, NOMINAL_FOOT_FRICTION
         )
+        self._draw = physics_draw(self._nominal_draw, p)
         self._steps = 0
+        # The stress perturbations of what the policy sees and when (spotbench.envs.delays), each
+        # built only when on, and their own generator (spotbench.sim.perturbations).
+        self._obs_delay = DelayLine(p.observation_delay) if p.observation_delay else None
+        self._latency = DelayLine(p.action_latency) if p.action_latency else None
+        self._stuck = (
+            StuckReadings(p.dropout_probability, p.dropout_steps, _sensor_mask(cfg)) if p.dropout_probability else None
+        )
+        self._pushes = Pushes(p) if p.push_impulse else None
+        self._perturbation_rng = np.random.default_rng()
 
     # --- introspection ----------------------------------------------------------------------
     def physics_params(self) -> dict[str, Any]:
@@ -185,6 +211,7 @@ class SpotMicroEnv(gym.Env):
         world.terrain.regenerate(rng)
         if cfg.randomize:
             self._draw = randomization.draw(cfg.randomization, rng, world.nominal_masses, world.foot_links)
+            self._draw = physics_draw(self._draw, cfg.perturbations)
         world.apply_physics(self._draw)
         self.gait.reset()
         self.action_filter.reset()
@@ -203,6 +230,13 @@ class SpotMicroEnv(gym.Env):
         self._state = world.state()
         self._start_x = float(position[0])
         obs = self._observe(self._state, np.zeros(3))
+        if seed is not None:
+            self._perturbation_rng = np.random.default_rng((PERTURBATION_STREAM, seed))
+        for line, first in ((self._obs_delay, obs), (self._stuck, obs), (self._latency, angles)):
+            if line is not None:
+                line.reset(first)
+        if self._pushes is not None:
+            self._pushes.reset(self._perturbation_rng)
         metrics = step_metrics(self._state, self._context(self._state, zero, 0.0))
         metrics["action_change_sq"] = metrics["terminated"] = 0.0
         return obs, _info(dict.fromkeys(REWARD_TERMS, 0.0), metrics, False, False)
@@ -217,7 +251,12 @@ class SpotMicroEnv(gym.Env):
         a = self.action_filter(np.clip(a, -1.0, 1.0))
         cfg, world = self.config, self.world
         self.gait.advance(self.dt, a)
-        world.command(legs_ik(self.gait.foot_targets(a)))
+        targets = legs_ik(self.gait.foot_targets(a))
+        world.command(targets if self._latency is None else self._latency(targets))
+        if self._pushes is not None:
+            impulse = self._pushes.advance(self.dt)
+            if impulse is not None:
+                world.push(impulse)
         work = world.step(cfg.substeps)
         self._steps += 1
         previous, state = self._state, world.state()
@@ -235,7 +274,7 @@ class SpotMicroEnv(gym.Env):
         truncated = (not terminated) and self._steps >= cfg.horizon
         lin_acc = (state.linear_velocity - previous.linear_velocity) / self.dt
         return (
-            self._observe(state, lin_acc),
+            self._perceived(self._observe(state, lin_acc)),
             reward,
             terminated,
             truncated,
@@ -261,6 +300,12 @@ class SpotMicroEnv(gym.Env):
         obs = np.concatenate(parts).astype(np.float32)
         np.clip(obs, self._obs_low, self._obs_high, out=obs)
         return obs
+
+    def _perceived(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the policy gets it: stuck readings, then the observation delay."""
+        if self._stuck is not None:
+            obs = self._stuck(obs, self._perturbation_rng)
+        return obs if self._obs_delay is None else self._obs_delay(obs)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

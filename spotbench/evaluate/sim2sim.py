@@ -37,7 +37,7 @@ from spotbench.evaluate.watch import OPEN_LOOP, Walker, load_walker, walk_episod
 from spotbench.fileio import read_json
 from spotbench.scenarios import TERRAINS, parse_scenario
 from spotbench.seeds import SIM2SIM, block
-from spotbench.sim.config import ENGINES
+from spotbench.sim.config import other_engine
 
 RESULT_FILE = "sim2sim.json"
 """Where a study keeps a run's results: RUN/eval/sim2sim.json."""
@@ -68,11 +68,6 @@ LABELS = {
     "slip": "foot slip m/s",
     "survival_time": "survival s",
 }
-
-
-def other_engine(engine: str) -> str:
-    """The engine a policy trained in `engine` is transferred to."""
-    return next(e for e in ENGINES if e != engine)
 
 
 def episode_seconds(path: Path, walker: Walker) -> float:

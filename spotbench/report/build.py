@@ -38,6 +38,7 @@ from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability
 from spotbench.report.markdown import table as _table
 from spotbench.report.policies import policies_section
 from spotbench.report.provenance import code_lines, commits, different_code, shared_env_fingerprint
+from spotbench.report.robustness import robustness_claims, robustness_section
 from spotbench.report.sensing import contact_claim, contact_section
 from spotbench.report.stats import (
     iqm_ci,
@@ -614,6 +615,7 @@ SECTIONS: tuple[Section, ...] = (
     _terrain,
     contact_section,  # only for studies that trained a terrain with and without contacts (report/sensing.py)
     _transfer,  # only for studies with sim-to-sim results (`spotbench sim2sim STUDY_DIR`)
+    robustness_section,  # only for studies with stress results (`spotbench stress STUDY_DIR`; report/robustness.py)
 )
 """The report's sections between its summary and its claims table, in order."""
 
@@ -624,6 +626,7 @@ def write_report(study_dir: Path) -> Path:
     out = Path(study_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
     rows = [claim_row(data, c) for c in CLAIMS] + [r for r in (contact_claim(data),) if r is not None]
+    rows += robustness_claims(data)
     lines = [f"# spotbench study report: `{data.spec.preset}`", "", *summary(data, rows)]
     for section in SECTIONS:
         lines += section(data, out)

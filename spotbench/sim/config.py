@@ -20,6 +20,11 @@ def check_engine(engine: str) -> str:
     return engine
 
 
+def other_engine(engine: str) -> str:
+    """The engine a policy trained in `engine` is transferred to (sim2sim, the stress suite's swap)."""
+    return next(e for e in ENGINES if e != engine)
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """Physics integration. 1 kHz with 20 solver iterations. PyBullet integrates joint damping

@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from spotbench.sim.config import PhysicsConfig, TerrainConfig, check_engine
+from spotbench.sim.perturbations import PerturbationConfig
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
 from spotbench.sim.state import RobotState
@@ -56,14 +57,24 @@ class SimWorld(Protocol):
     def state(self) -> RobotState: ...
     def foot_positions(self) -> np.ndarray: ...
     def command(self, joint_targets: np.ndarray) -> None: ...
+    def push(self, impulse: np.ndarray) -> None:
+        """An impulse (N·s, world frame) on the body's mass centre during the next physics step."""
+
     def step(self, substeps: int) -> float: ...
     def render(self, mode: str, target: list[float]) -> np.ndarray | None: ...
     def close(self) -> None: ...
 
 
-def make_world(engine: str, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False) -> SimWorld:
-    """A world of `engine` ("pybullet" or "mujoco"). Without the mujoco package, asking for MuJoCo
-    raises ModuleNotFoundError with one line naming the extra."""
+def make_world(
+    engine: str,
+    terrain: TerrainConfig,
+    physics: PhysicsConfig,
+    gui: bool = False,
+    perturbations: PerturbationConfig | None = None,
+) -> SimWorld:
+    """A world of `engine` ("pybullet" or "mujoco"), with the perturbations that shape its bodies and
+    servos (torque scale, centre-of-mass shift; spotbench.sim.perturbations). Without the mujoco
+    package, asking for MuJoCo raises ModuleNotFoundError with one line naming the extra."""
     check_engine(engine)
     if engine == "mujoco":
         try:
@@ -72,7 +83,7 @@ def make_world(engine: str, terrain: TerrainConfig, physics: PhysicsConfig, gui:
             raise ModuleNotFoundError(MUJOCO_MISSING, name="mujoco") from exc
         from spotbench.sim.mujoco_world import MujocoWorld
 
-        return MujocoWorld(terrain, physics, gui=gui)
+        return MujocoWorld(terrain, physics, gui=gui, perturbations=perturbations)
     from spotbench.sim.world import World
 
-    return World(terrain, physics, gui=gui)
+    return World(terrain, physics, gui=gui, perturbations=perturbations)

@@ -35,6 +35,7 @@ from spotbench.robot import spec
 from spotbench.robot.urdf import URDF_PATH
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
 from spotbench.sim.heightfield import HeightGrid
+from spotbench.sim.perturbations import PerturbationConfig, base_com_offset
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
 from spotbench.sim.state import RobotState, contact_slip_speed
@@ -172,8 +173,14 @@ class MujocoWorld:
     engine = "mujoco"
 
     def __init__(
-        self, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False, fixed_base: float | None = None
+        self,
+        terrain: TerrainConfig,
+        physics: PhysicsConfig,
+        gui: bool = False,
+        fixed_base: float | None = None,
+        perturbations: PerturbationConfig | None = None,
     ) -> None:
+        perturbations = perturbations or PerturbationConfig()
         self.physics = physics
         self.fixed_base = fixed_base
         """None: the robot is free (the environment); a height: the base welded there (a bench)."""
@@ -186,6 +193,8 @@ class MujocoWorld:
         self._body = {key: body[name] for key, name in link_keys()}
         """Link key -> MuJoCo body id."""
         self.robot = self._body[-1]
+        if perturbations.com_shift != 0.0:
+            m.body_ipos[self.robot] += base_com_offset(perturbations)
         self.links = [key for key, _ in link_keys()]
         self.foot_links = [key for key, name in link_keys() if name.endswith("_foot")]
         self.joint_ids = [
@@ -209,8 +218,12 @@ class MujocoWorld:
         self.nominal_inertia = {key: m.body_inertia[b].copy() for key, b in self._body.items()}
         self._link_armature = {key: np.zeros(3) for key in self._body}
         """Armature carried on link inertias instead (armature_on_links; zero normally)."""
-        self.servos = ServoBank(spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt)
+        self.servos = ServoBank(
+            spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt, perturbations.torque_scale
+        )
         self.set_supply(spec.NOMINAL_BATTERY_VOLTAGE, 0.0)
+        self._push: np.ndarray | None = None
+        """A push's force (N, world frame) for the next physics step (SimWorld.push)."""
         self._force = np.zeros(6)
         self._velocity = np.zeros(6)
         self._renderer: mujoco.Renderer | None = None
@@ -359,6 +372,11 @@ class MujocoWorld:
         """Send the servos new position targets (12, rad); they act after the servo's delay."""
         self.servos.command(joint_targets)
 
+    def push(self, impulse: np.ndarray) -> None:
+        """Push the body with `impulse` (N·s, world frame) at its mass centre: a force of impulse / dt
+        during the next physics step."""
+        self._push = np.asarray(impulse, dtype=float) / self.physics.dt
+
     def step(self, substeps: int) -> float:
         """Advance `substeps` physics steps with the servo chip in the loop: at each chip update the
         joints are read and the new duty becomes the actuators' control; MuJoCo then runs the
@@ -371,6 +389,7 @@ class MujocoWorld:
         energy = physics = chip = 0.0
         done = 0
         step, clock = mujoco.mj_step, time.perf_counter
+        push, self._push = self._push, None
         t0 = clock()
         while done < substeps:
             if servos.due():
@@ -379,6 +398,14 @@ class MujocoWorld:
                 d.ctrl /= servos.stall_torque
                 energy += servos.power * hold
             n = min(servos.steps_to_update(), substeps - done)
+            if push is not None:  # one physics step with the push's force, then none
+                d.xfrc_applied[self.robot, :3] = push
+                step(m, d, 1)
+                d.xfrc_applied[self.robot, :3] = 0.0
+                servos.tick(1)
+                done += 1
+                n -= 1
+                push = None
             t1 = clock()
             step(m, d, n)
             t2 = clock()

@@ -37,8 +37,12 @@ class ServoBank:
     """All servos of the robot. Pure Python and numpy, no simulator inside: the same model can be
     fitted to a real servo's logged response."""
 
-    def __init__(self, rating: ServoRating, lower: np.ndarray, upper: np.ndarray, physics_dt: float) -> None:
+    def __init__(
+        self, rating: ServoRating, lower: np.ndarray, upper: np.ndarray, physics_dt: float, torque_scale: float = 1.0
+    ) -> None:
         self.rating = rating
+        self.torque_scale = float(torque_scale)
+        """The stall torque's share of the datasheet's (a stress perturbation; 1: the datasheet's)."""
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.delay_steps = int(round(rating.delay / physics_dt))
@@ -80,7 +84,7 @@ class ServoBank:
         (N·m·s/rad); both are drawn per episode by domain randomisation."""
         self.voltage = float(voltage)
         self.damping = float(damping)
-        self.stall_torque = self.rating.stall_torque_at(voltage)
+        self.stall_torque = self.rating.stall_torque_at(voltage) * self.torque_scale  # x * 1.0 is x, bit for bit
         self.no_load_speed = self.rating.no_load_speed_at(voltage)
 
     def reset(self, target: np.ndarray) -> None:

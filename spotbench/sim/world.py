@@ -9,14 +9,17 @@ step it reads everything the environment needs in one `RobotState`.
 
 from __future__ import annotations
 
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from spotbench.robot import spec
-from spotbench.robot.urdf import URDF_PATH
+from spotbench.robot.urdf import URDF_PATH, urdf_text
 from spotbench.sim.bullet import bullet_client, pb
 from spotbench.sim.config import PhysicsConfig, TerrainConfig
+from spotbench.sim.perturbations import PerturbationConfig, base_com_offset
 from spotbench.sim.quiet import silenced
 from spotbench.sim.randomization import PhysicsDraw
 from spotbench.sim.servo import ServoBank
@@ -28,12 +31,33 @@ _PARKING = [0.0, 0.0, 1.0e3]
 manifolds (and their warm-start impulses) before the robot is placed for the new episode."""
 
 
+def _load_robot(client: int, perturbations: PerturbationConfig) -> int:
+    """The robot from the packaged URDF; with a centre-of-mass shift, from the same URDF with the
+    body's mass centre moved (PyBullet cannot move a loaded link's mass centre), read from a
+    temporary file."""
+    flags = pb.URDF_USE_INERTIA_FROM_FILE
+    if perturbations.com_shift == 0.0:
+        return pb.loadURDF(str(URDF_PATH), [0, 0, 0.3], flags=flags, physicsClientId=client)
+    centre = tuple(float(v) for v in base_com_offset(perturbations))
+    with tempfile.TemporaryDirectory(prefix="spotbench-urdf-") as folder:
+        path = Path(folder) / URDF_PATH.name
+        path.write_text(urdf_text((centre[0], centre[1], centre[2])), encoding="utf-8")
+        return pb.loadURDF(str(path), [0, 0, 0.3], flags=flags, physicsClientId=client)
+
+
 class World:
     """The simulated robot on its ground, in its own PyBullet client."""
 
     engine = "pybullet"
 
-    def __init__(self, terrain: TerrainConfig, physics: PhysicsConfig, gui: bool = False) -> None:
+    def __init__(
+        self,
+        terrain: TerrainConfig,
+        physics: PhysicsConfig,
+        gui: bool = False,
+        perturbations: PerturbationConfig | None = None,
+    ) -> None:
+        perturbations = perturbations or PerturbationConfig()
         with silenced():
             self.bullet = bullet_client.BulletClient(pb.GUI if gui else pb.DIRECT)
         self.client = self.bullet._client
@@ -47,7 +71,7 @@ class World:
         self.terrain = Terrain(c, terrain)
         # URDF_USE_INERTIA_FROM_FILE: keep the inertias computed from the shapes in spec;
         # no URDF_USE_SELF_COLLISION: self-collision costs ~13x and the legs cannot reach each other.
-        self.robot = pb.loadURDF(str(URDF_PATH), [0, 0, 0.3], flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        self.robot = _load_robot(c, perturbations)
         count = pb.getNumJoints(self.robot, physicsClientId=c)
         names = {pb.getJointInfo(self.robot, j, physicsClientId=c)[1].decode(): j for j in range(count)}
         self.joint_ids = [names[f"{leg}_{kind}"] for leg in spec.LEG_NAMES for kind in spec.JOINT_KINDS]
@@ -65,7 +89,11 @@ class World:
         )
         for link in self.links:
             pb.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
-        self.servos = ServoBank(spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt)
+        self.servos = ServoBank(
+            spec.SERVO, spec.JOINT_LIMITS_LOWER, spec.JOINT_LIMITS_UPPER, physics.dt, perturbations.torque_scale
+        )
+        self._push: list[float] | None = None
+        """A push's force (N, world frame) for the next physics step (SimWorld.push)."""
         self._set_inertias({})
         self.set_supply(spec.NOMINAL_BATTERY_VOLTAGE, 0.0)
         self._foot_index = {link: i for i, link in enumerate(self.foot_links)}
@@ -188,6 +216,11 @@ class World:
         """Send the servos new position targets (12, rad); they act after the servo's delay."""
         self.servos.command(joint_targets)
 
+    def push(self, impulse: np.ndarray) -> None:
+        """Push the body with `impulse` (N·s, world frame) at its mass centre: a force of impulse / dt
+        during the next physics step."""
+        self._push = (np.asarray(impulse, dtype=float) / self.physics.dt).tolist()
+
     def step(self, substeps: int) -> float:
         """Advance `substeps` physics steps with the servos in the loop: at each servo-chip update
         the joints are read and new duty torques computed; every physics step the duty torques are
@@ -206,12 +239,17 @@ class World:
         hold = servos.update_steps * self.physics.dt
         energy = physics = chip = 0.0
         drive = servos.drive
+        push, self._push = self._push, None
         t0 = clock()
         for _ in range(substeps):
             if servos.due():
                 drive = servos.update_from_states(get_states(robot, joints, physicsClientId=c))
                 energy += servos.power * hold
             set_motors(robot, joints, mode, forces=drive, physicsClientId=c)
+            if push is not None:  # PyBullet clears external forces after each step: this one lasts one
+                centre = pb.getBasePositionAndOrientation(robot, physicsClientId=c)[0]
+                pb.applyExternalForce(robot, -1, push, centre, pb.WORLD_FRAME, physicsClientId=c)
+                push = None
             t1 = clock()
             step(physicsClientId=c)
             t2 = clock()
