@@ -173,16 +173,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from spotbench.commands import evaluate_cmd, robot_cmd, sim2sim_cmd, study_cmd, train_cmd
+    from spotbench.commands import evaluate_cmd, robot_cmd, sim2sim_cmd, stress_cmd, study_cmd, train_cmd
 
     return [
         train_cmd.register,
         evaluate_cmd.register,
         sim2sim_cmd.register,
+        stress_cmd.register,
         study_cmd.register_study,
         study_cmd.register_report,
         robot_cmd.register_export,
         robot_cmd.register_deploy_check,
+        robot_cmd.register_robot,
     ]
 
 

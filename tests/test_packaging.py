@@ -113,6 +113,20 @@ class Bus:
     def write_i2c_block_data(self, *a): self.writes.append(a)
 bus = Bus()
 Pca9685(bus).write(us, c.calibration.channels)
+# the robot runtime's modules: driver, filter, loop, log and replay, foot switches (gpiod stays unimported)
+from spotbench.deploy import attitude, clock, feet, i2c, imu, mounting, mpu6050, poses, runtime, schedule, steplog
+tilt = attitude.TiltFilter(c.control_dt)
+tilt.reset([0.0, 0.0, 9.81])
+assert abs(tilt.update([0.5, 0.0, 0.0], [0.0, 0.0, 9.81])[0] - 0.5 * 0.99 * c.control_dt) < 1e-3
+ticks = schedule.Schedule(clock.MonotonicClock(), 0.001)
+ticks.finish(ticks.wait())
+assert mounting.parse_mount("x,-y,-z")[2, 2] == -1 and mpu6050.decode_burst([0xFF] * 14).tolist() == [-1] * 7
+assert poses.rest_pose().shape == (12,) and runtime.termination_tilt(c, 0.5) == 0.5
+try:
+    i2c.open_bus(1)
+    sys.exit("open_bus found smbus2 behind the blocker")
+except ModuleNotFoundError as exc:
+    assert exc.name == "smbus2", exc.name
 heavy = sorted({m.split(".")[0] for m in sys.modules} - set(sys.stdlib_module_names) - ALLOWED)
 print(json.dumps({"q": list(map(float, q)), "us": list(map(float, us)), "writes": len(bus.writes), "heavy": heavy}))
 """

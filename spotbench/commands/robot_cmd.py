@@ -1,13 +1,14 @@
-"""`spotbench export` and `spotbench deploy-check`: the robot side's commands. Registration only;
-the work (which loads torch, Stable-Baselines3 and PyBullet) is imported when a command runs, so
-that `spotbench --help` stays light."""
+"""`spotbench export`, `spotbench deploy-check` and `spotbench robot run|replay|sim`: the robot
+side's commands. Registration only; the work (which loads torch, Stable-Baselines3 and PyBullet,
+or smbus2 on the robot) is imported when a command runs, so that `spotbench --help` stays light."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from spotbench.commands.options import positive_int
+from spotbench.commands.options import positive_float, positive_int
+from spotbench.commands.options import seed as seed_number
 
 
 def register_export(sub: argparse._SubParsersAction) -> None:
@@ -69,3 +70,161 @@ def _deploy_check(args: argparse.Namespace) -> int:
     )
     print("agree" if r["agree"] else f"DISAGREE: {r['reason']}")
     return 0 if r["agree"] else 1
+
+
+# --- on the robot: robot run / replay / sim ---------------------------------------------------
+def _i2c_address(text: str) -> int:
+    from spotbench.deploy.i2c import address
+
+    try:
+        return address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _bus_number(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an I2C bus number (the N of /dev/i2c-N)")
+    return value
+
+
+def _mount_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mount",
+        default="x,y,z",
+        help="the body axes the IMU chip's X, Y, Z arrows point along (x forward, y left, z up), e.g. x,-y,-z "
+        "for a chip mounted upside down (docs/robot.md)",
+    )
+    p.add_argument(
+        "--max-tilt",
+        type=positive_float,
+        metavar="RAD",
+        help="fall limit for an export that does not record the training's termination tilt (or a stricter one)",
+    )
+
+
+def register_robot(sub: argparse._SubParsersAction) -> None:
+    robot = sub.add_parser("robot", help="on the robot: run an export on the SpotMicro, replay its log, or rehearse it")
+    verbs = robot.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
+
+    run = verbs.add_parser(
+        "run",
+        help="stand up, walk the policy at its control rate, sit down, release (Raspberry Pi, PCA9685, MPU-6050)",
+    )
+    run.add_argument("export_dir", type=Path, help="an export directory (spotbench export), calibrated servos.json")
+    run.add_argument("--bus", type=_bus_number, default=1, help="I2C bus number (/dev/i2c-N)")
+    run.add_argument("--pca-address", type=_i2c_address, default=0x40, help="PCA9685 address")
+    run.add_argument("--imu", choices=("mpu6050",), default="mpu6050", help="IMU chip family (MPU-6050/6500/9250)")
+    run.add_argument("--imu-address", type=_i2c_address, default=0x68, help="IMU address (0x69 with AD0 high)")
+    run.add_argument("--seconds", type=positive_float, help="walking time (default: until Ctrl-C or a fall)")
+    run.add_argument("--log", type=Path, metavar="PATH", help="write every step to this .npz file")
+    run.add_argument("--dry-run", action="store_true", help="read and print the sensors; drive no servo")
+    run.add_argument("--feet", metavar="GPIO,GPIO,GPIO,GPIO", help="BCM GPIO lines of the FL, FR, BL, BR foot switches")
+    _mount_option(run)
+    run.set_defaults(func=_robot_run)
+
+    replay = verbs.add_parser(
+        "replay", help="check that the export reproduces a run's logged actions from its logged observations"
+    )
+    replay.add_argument("log", type=Path, help="a log written by robot run --log")
+    replay.add_argument("export_dir", type=Path, help="the export the robot ran")
+    replay.set_defaults(func=_robot_replay)
+
+    sim = verbs.add_parser(
+        "sim",
+        help="rehearsal: the unchanged robot run loop on the simulated robot, through emulated I2C chips",
+    )
+    sim.add_argument("export_dir", type=Path, help="an export directory (spotbench export)")
+    sim.add_argument("--seconds", type=positive_float, default=10.0, help="walking time")
+    sim.add_argument("--seed", type=seed_number, default=0, help="terrain, physics draw and sensor noise")
+    sim.add_argument("--gui", action="store_true", help="show it in PyBullet's window, in real time (needs a display)")
+    sim.add_argument("--log", type=Path, metavar="PATH", help="write every step to this .npz file, as robot run does")
+    sim.add_argument(
+        "--tip-over-at",
+        type=positive_float,
+        metavar="S",
+        help="tip the robot over S seconds after the start (calibration 1 s, stand-up 2 s), to see it sit down",
+    )
+    _mount_option(sim)
+    sim.set_defaults(func=_robot_sim)
+
+
+def _robot_run(args: argparse.Namespace) -> int:
+    from spotbench.deploy import runtime
+    from spotbench.deploy.clock import MonotonicClock
+    from spotbench.deploy.controller import Controller
+    from spotbench.deploy.feet import GpioFeet, parse_lines
+    from spotbench.deploy.i2c import open_bus
+    from spotbench.deploy.mounting import parse_mount
+    from spotbench.deploy.steplog import StepLog
+
+    controller = Controller.load(args.export_dir)
+    options = runtime.RunOptions(
+        max_tilt=runtime.termination_tilt(controller, args.max_tilt, args.export_dir),
+        seconds=args.seconds,
+        pca_address=args.pca_address,
+        imu_address=args.imu_address,
+        bus_number=args.bus,
+        mount=parse_mount(args.mount),
+    )
+    feet_lines = parse_lines(args.feet) if args.feet else None
+    if not args.dry_run:
+        runtime.check_feet(controller, feet_lines is not None)  # before any hardware is touched
+    bus = open_bus(args.bus)
+    feet = GpioFeet(feet_lines) if feet_lines is not None else None
+    log = StepLog(args.log)
+    if args.dry_run:
+        result = runtime.dry_run(bus, controller, options, MonotonicClock(), print, feet, log)
+        print(f"dry run stopped: {result.reason}; {result.steps} readings, {result.overruns} overruns; no servo driven")
+        return 0
+    result = runtime.run(bus, controller, options, MonotonicClock(), feet, log)
+    print(result.summary())
+    return 1 if result.fell else 0
+
+
+def _robot_replay(args: argparse.Namespace) -> int:
+    from spotbench.deploy.controller import Controller
+    from spotbench.deploy.steplog import REPLAY_TOLERANCE, read_log, replay
+
+    r = replay(read_log(args.log), Controller.load(args.export_dir))
+    print(
+        f"replayed {r.steps} walking steps: max |action - logged| {r.max_action_error:.2g}, max |joint target - "
+        f"logged| {r.max_target_error:.2g} rad, max |observation - logged| {r.max_phase_error:.2g}"
+    )
+    print("reproduced" if r.agrees else f"DIFFERENT (tolerance {REPLAY_TOLERANCE}): not the export that ran")
+    return 0 if r.agrees else 1
+
+
+def _robot_sim(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from spotbench.deploy.controller import Controller
+    from spotbench.deploy.mounting import parse_mount
+    from spotbench.deploy.runtime import termination_tilt
+    from spotbench.deploy.steplog import WALK
+    from spotbench.evaluate.rehearsal import TIP_OVER_RAD, rehearse
+
+    controller = Controller.load(args.export_dir)
+    r = rehearse(
+        controller,
+        seed=args.seed,
+        seconds=args.seconds,
+        gui=args.gui,
+        log_path=args.log,
+        mount=parse_mount(args.mount),
+        tip_over=None if args.tip_over_at is None else (args.tip_over_at, TIP_OVER_RAD),
+        max_tilt=termination_tilt(controller, args.max_tilt, args.export_dir),
+    )
+    walk = r.result.log.column("phase") == WALK if r.result.log.rows else np.zeros(0, dtype=bool)
+    error = np.sqrt(np.mean(r.attitude_error[walk] ** 2, axis=0)) if walk.any() else np.zeros(2)
+    print(
+        f"rehearsal (simulated time, emulated PCA9685 and MPU-6050): walked {r.distance:.2f} m; "
+        f"{'fell' if r.fell else 'did not fall'}; attitude filter vs simulator while walking: RMS roll "
+        f"{error[0]:.4f}, pitch {error[1]:.4f} rad"
+    )
+    print(r.result.summary())
+    return 0

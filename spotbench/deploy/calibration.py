@@ -94,6 +94,12 @@ class Calibration:
             raise ValueError(f"joint angle {JOINT_NAMES[bad]} is {q[bad]}: angles must be finite")
         return np.clip(self._centre_us + self._us_per_rad * (q - self._centre_rad), self.min_us, self.max_us)
 
+    def joint_angles(self, pulse_us: np.ndarray) -> np.ndarray:
+        """(12,) the inverse of `pulse_widths` inside the limits: the joint angles (rad) that
+        pulses (µs, in joint order) command; what the emulated servo board in the rehearsal
+        hands the simulated servos."""
+        return self._centre_rad + (np.asarray(pulse_us, dtype=float) - self._centre_us) / self._us_per_rad
+
     def as_dict(self) -> dict[str, Any]:
         return {"servos": [asdict(s) for s in self.servos]}
 

@@ -10,16 +10,18 @@ the register bytes only: it has not been run on a robot.
   being (PRE_SCALE + 1) / 25 MHz = 4.88 µs at 50 Hz (1500 µs -> 307 counts).
 - MODE1 auto-increment (AI) lets one I2C block write fill a channel's four registers.
 
-Needs smbus2 (`pip install 'spotbench[robot]'`); everything but `Pca9685.open` is pure Python.
+Needs smbus2 (`pip install 'spotbench[robot]'`) for a real bus (spotbench.deploy.i2c); everything
+but `Pca9685.open` is pure Python.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from typing import Any, Protocol
+from collections.abc import Callable, Sequence
 
 import numpy as np
+
+from spotbench.deploy.i2c import HardwareError, I2CBus, open_bus
 
 OSCILLATOR_HZ = 25_000_000
 COUNTS = 4096
@@ -31,14 +33,6 @@ FULL = 0x10
 """Bit 4 of LEDn_ON_H / LEDn_OFF_H: output fully on / fully off."""
 OSCILLATOR_START_S = 0.0005
 """The oscillator needs at most 500 µs to start after SLEEP is cleared (7.3.1.1)."""
-
-
-class I2CBus(Protocol):
-    """What Pca9685 needs of an I2C bus: the two smbus2.SMBus methods it calls."""
-
-    def write_byte_data(self, i2c_addr: int, register: int, value: int) -> Any: ...
-
-    def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int]) -> Any: ...
 
 
 def prescale(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> int:
@@ -98,18 +92,25 @@ class Pca9685:
     @classmethod
     def open(cls, bus_number: int = 1, address: int = DEFAULT_ADDRESS, frequency_hz: float = 50.0) -> Pca9685:
         """The chip on /dev/i2c-<bus_number> (1 on a Raspberry Pi), set up and running."""
-        try:
-            from smbus2 import SMBus
-        except ImportError:
-            raise ImportError("the PCA9685 output needs smbus2: pip install 'spotbench[robot]'") from None
-        chip = cls(SMBus(bus_number), address, frequency_hz)
+        chip = cls(open_bus(bus_number), address, frequency_hz)
         chip.start()
         return chip
 
-    def start(self) -> None:
+    def check(self, where: str = "") -> None:
+        """That a chip answers at the address (MODE1 read back), without changing an output."""
+        try:
+            self.bus.read_byte_data(self.address, MODE1)
+        except OSError as exc:
+            raise HardwareError(
+                f"no PCA9685 answered at 0x{self.address:02x}{where} ({exc.strerror or exc}): check the wiring "
+                "and the address (the A0-A5 solder pads; --pca-address)"
+            ) from None
+
+    def start(self, sleep: Callable[[float], None] = time.sleep) -> None:
+        """Set the frame rate and start the outputs (setup_writes); `sleep` waits for the oscillator."""
         for i, group in enumerate(setup_writes(self.frequency_hz, self.oscillator_hz)):
             if i:
-                time.sleep(OSCILLATOR_START_S)
+                sleep(OSCILLATOR_START_S)
             for register, value in group:
                 self.bus.write_byte_data(self.address, register, value)
 

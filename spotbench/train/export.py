@@ -116,6 +116,7 @@ def export_model(
         "policy": policy,
         "action": action_semantics(),
         "gait": env["gait"],
+        "termination": env["termination"],
         "robot": robot_parameters(),
     }
     return write_export(out, spec, arrays, Calibration.ds3218().as_dict(), force)

@@ -1,0 +1,78 @@
+"""The IMU as the policy reads it: the chip's readings turned into the body frame (the mounting),
+the gyro's zero-rate offset removed (calibrated at rest), and roll and pitch from the attitude
+filter, in the order and units of the simulated IMU (spotbench.sim.sensors): roll, pitch (rad),
+body rates x y z (rad/s), specific force x y z (m/s^2, +9.81 along z at rest)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spotbench.deploy.attitude import TiltFilter
+from spotbench.deploy.clock import Clock
+from spotbench.deploy.i2c import HardwareError
+from spotbench.deploy.mpu6050 import Mpu6050
+
+CALIBRATION_SAMPLES = 100
+CALIBRATION_INTERVAL_S = 0.01
+"""1 s at rest: 100 readings 10 ms apart, about one per output of the chip's 20 Hz low-pass, so
+the mean's error is the chip's rate noise over sqrt(100)."""
+MAX_REST_SPREAD = 0.05
+"""rad/s: a gyro axis whose readings spread (standard deviation) more than this during the
+calibration was not at rest (an MPU-6050 at rest spreads ~0.001 rad/s, the simulator 0.01)."""
+
+
+@dataclass(frozen=True)
+class ImuReading:
+    raw: np.ndarray
+    """(7,) the chip's counts: accel x y z, temperature, gyro x y z (chip axes)."""
+    gyro: np.ndarray
+    """(3,) body rates, rad/s, calibrated offset removed."""
+    accel: np.ndarray
+    """(3,) body-frame specific force, m/s^2."""
+    roll: float
+    pitch: float
+
+    def values(self) -> np.ndarray:
+        """(8,) what Controller.observation takes as `imu`."""
+        return np.concatenate([[self.roll, self.pitch], self.gyro, self.accel])
+
+
+class BodyImu:
+    """An Mpu6050 mounted on the body with `mount` (chip -> body rotation, spotbench.deploy.mounting)."""
+
+    def __init__(self, chip: Mpu6050, mount: np.ndarray, dt: float) -> None:
+        self.chip, self.mount = chip, mount
+        self.filter = TiltFilter(dt)
+        self.gyro_bias = np.zeros(3)
+
+    def _body(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sample = self.chip.read()
+        return sample.raw, self.mount @ sample.gyro, self.mount @ sample.accel
+
+    def calibrate(self, clock: Clock) -> tuple[float, float]:
+        """Measure the gyro's offset with the robot at rest and start the filter from the mean
+        specific force; returns roll and pitch at rest. A robot that moved is refused."""
+        gyros, accels = [], []
+        start = clock.now()
+        for i in range(CALIBRATION_SAMPLES):
+            clock.sleep_until(start + i * CALIBRATION_INTERVAL_S)
+            _, gyro, accel = self._body()
+            gyros.append(gyro)
+            accels.append(accel)
+        spread = float(np.std(gyros, axis=0).max())
+        if spread > MAX_REST_SPREAD:
+            raise HardwareError(
+                f"the robot moved during the gyro calibration (rates spread {spread:.3f} rad/s, more than "
+                f"{MAX_REST_SPREAD}): start it lying still"
+            )
+        self.gyro_bias = np.mean(gyros, axis=0)
+        return self.filter.reset(np.mean(accels, axis=0))
+
+    def read(self) -> ImuReading:
+        """One burst, in the body frame, filtered."""
+        raw, gyro, accel = self._body()
+        gyro = gyro - self.gyro_bias
+        roll, pitch = self.filter.update(gyro, accel)
+        return ImuReading(raw, gyro, accel, roll, pitch)

@@ -1,0 +1,371 @@
+"""`spotbench robot run`: the whole job on the robot, after the I2C bus is open.
+
+In order: find the PCA9685 (a read, no output changes) and the IMU (WHO_AM_I, configuration);
+calibrate the gyro with the robot lying still, and refuse to go on if it does not lie level
+(a wrong --mount reads as a tilted robot); start the PCA9685; stand up (a blend from the rest
+pose to the policy's stand pose over STAND_SECONDS); run the policy at the export's control
+period; sit down (a blend back to the rest pose over SIT_SECONDS); release every servo
+(PCA9685 full-off: the servos stop holding). Every tick runs on the fixed-rate schedule
+(spotbench.deploy.schedule) and reads the IMU, so the attitude filter and the tilt check run from
+the first stand-up step.
+
+What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C) or
+SIGTERM; roll or pitch beyond the tilt at which the training ended an episode as a fall (the
+export's termination.max_tilt). Each of them sits the robot down first; a second signal during
+the sit-down releases the servos at once. Whatever else happens (an exception, a chip that stops
+answering), the servos are released on the way out. Every pulse sent is clipped to the
+calibration's limits (Calibration.pulse_widths) before it reaches the chip.
+
+The same function drives the simulator in the rehearsal (spotbench.evaluate.rehearsal), through
+an emulated bus and the simulator's clock: nothing here knows which.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from spotbench.deploy import poses
+from spotbench.deploy.bundle import SPEC_FILE, ExportError, read_json
+from spotbench.deploy.clock import Clock, sleep_for
+from spotbench.deploy.controller import Controller
+from spotbench.deploy.feet import Feet
+from spotbench.deploy.i2c import HardwareError, I2CBus
+from spotbench.deploy.imu import BodyImu, ImuReading
+from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
+from spotbench.deploy.mpu6050 import Mpu6050
+from spotbench.deploy.pca9685 import DEFAULT_ADDRESS as PCA_ADDRESS
+from spotbench.deploy.pca9685 import Pca9685
+from spotbench.deploy.schedule import Schedule, Tick
+from spotbench.deploy.steplog import DRY_RUN, SIT, STAND, WALK, StepLog
+from spotbench.errors import UsageError
+
+DRY_RUN_PRINT_S = 0.5
+"""--dry-run prints the sensors twice a second."""
+
+
+def termination_tilt(controller: Controller, override: float | None = None, export_dir: Path | None = None) -> float:
+    """The roll/pitch (rad) past which the training called the robot fallen: controller.json's
+    termination.max_tilt, or, for an export made before controller.json recorded it, that of the
+    run's config.json beside it (a study run's export/ sits in the run directory, as every
+    committed export of docs/verdict-study does); else `override` (--max-tilt) is needed. A limit
+    looser than the training's is refused."""
+    trained = controller.spec.get("termination", {}).get("max_tilt")
+    beside = None if export_dir is None else Path(export_dir).parent / "config.json"
+    if trained is None and beside is not None and beside.is_file():
+        trained = read_json(beside).get("env", {}).get("termination", {}).get("max_tilt")
+    if trained is None and override is None:
+        raise ExportError(
+            f"{SPEC_FILE} predates the recorded termination tilt: re-export the run (spotbench export) or pass "
+            "--max-tilt RAD, the max_tilt of the run's config.json (env.termination)"
+        )
+    if trained is not None and override is not None and override > float(trained):
+        raise UsageError(f"--max-tilt {override} is looser than the {trained} rad the policy was trained to fall at")
+    return float(override if override is not None else trained)
+
+
+def sensor_segments(controller: Controller) -> list[str]:
+    """The readings the policy needs from the robot's sensors (imu, contacts, ...)."""
+    return list(controller.readings(np.zeros(controller.observation_dim)))
+
+
+def check_feet(controller: Controller, has_feet: bool) -> None:
+    """A contact policy needs foot switches; a policy that reads servo positions cannot run on
+    hobby servos."""
+    needed = sensor_segments(controller)
+    unknown = sorted(set(needed) - {"imu", "contacts"})
+    if unknown:
+        raise UsageError(f"this policy reads {', '.join(unknown)}, which hobby servos cannot report")
+    if "contacts" in needed and not has_feet:
+        raise UsageError("this policy was trained with foot contacts: connect the foot switches and pass --feet")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    max_tilt: float
+    seconds: float | None = None
+    """Walking time; None walks until a signal or a fall."""
+    pca_address: int = PCA_ADDRESS
+    imu_address: int = IMU_ADDRESS
+    bus_number: int | None = None
+    """For the messages only (the bus is passed open)."""
+    mount: np.ndarray = field(default_factory=lambda: np.eye(3))
+    stand_seconds: float = poses.STAND_SECONDS
+    sit_seconds: float = poses.SIT_SECONDS
+
+
+@dataclass
+class RunResult:
+    reason: str
+    fell: bool = False
+    chip: str = ""
+    steps: int = 0
+    walk_steps: int = 0
+    overruns: int = 0
+    held: int = 0
+    missed: int = 0
+    released: bool = False
+    log: StepLog = field(default_factory=StepLog)
+
+    def summary(self) -> str:
+        """One line: why it stopped, and how the loop kept its time."""
+        compute = self.log.column("compute") if self.log.rows else np.zeros(1)
+        period = self.log.column("period")[1:] if len(self.log.rows) > 1 else np.full(1, math.nan)
+        servos = "servos released (full-off)" if self.released else "no servo was driven"
+        return (
+            f"stopped: {self.reason}; {servos}; {self.steps} steps ({self.walk_steps} walking), "
+            f"{self.overruns} overruns, {self.held} held, {self.missed} missed; compute median "
+            f"{1e3 * float(np.median(compute)):.2f} ms, max {1e3 * float(compute.max()):.2f} ms; period mean "
+            f"{1e3 * float(np.mean(period)):.2f} ms, max {1e3 * float(np.max(period)):.2f} ms"
+        )
+
+
+class StopSignals:
+    """SIGINT and SIGTERM, while installed, are requests to stop, counted, not exceptions: the
+    loop decides what a stop means in each phase."""
+
+    def __init__(self) -> None:
+        self.received: list[str] = []
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        self.received.append(signal.Signals(signum).name)
+
+    @contextmanager
+    def installed(self) -> Iterator[StopSignals]:
+        previous = {}
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, self._on_signal)
+        except ValueError:  # not the main thread: Ctrl-C stays an exception, which still releases
+            pass
+        try:
+            yield self
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+
+def _describe_signal(name: str) -> str:
+    return "SIGINT (Ctrl-C)" if name == "SIGINT" else name
+
+
+def _start_imu(bus: I2CBus, options: RunOptions, clock: Clock, dt: float) -> BodyImu:
+    chip = Mpu6050(bus, options.imu_address, options.bus_number, sleep=lambda s: sleep_for(clock, s))
+    chip.start()
+    return BodyImu(chip, options.mount, dt)
+
+
+def _check_level(roll: float, pitch: float, max_tilt: float) -> None:
+    if max(abs(roll), abs(pitch)) > max_tilt:
+        raise HardwareError(
+            f"at rest the IMU reads roll {roll:+.2f} rad, pitch {pitch:+.2f} rad, beyond the {max_tilt} rad "
+            "fall limit: lay the robot level, or tell --mount how the IMU is mounted"
+        )
+
+
+def _row(tick: Tick, start: float, phase: int, reading: ImuReading, contacts: np.ndarray | None) -> dict[str, Any]:
+    return {
+        "time": tick.deadline - start,
+        "phase": phase,
+        "raw": reading.raw,
+        "gyro": reading.gyro,
+        "accel": reading.accel,
+        "attitude": np.array([reading.roll, reading.pitch]),
+        "contacts": np.full(4, np.nan) if contacts is None else contacts,
+        "period": tick.period,
+    }
+
+
+class _Robot:
+    """One run's state: the phase, the last command sent, why it is ending."""
+
+    def __init__(self, controller: Controller, pca: Pca9685, options: RunOptions, result: RunResult) -> None:
+        self.controller, self.pca, self.options, self.result = controller, pca, options, result
+        self.dt = controller.control_dt
+        self.rest = poses.rest_pose()
+        self.stand = controller.reset()
+        self.phase, self.phase_step = STAND, 0
+        self.sit_from = self.rest
+        self.sent = self.rest
+        self.pulses = controller.pulse_widths(self.rest)
+        self.walk_limit = None if options.seconds is None else int(round(options.seconds / self.dt))
+        self.channels = [int(channel) for channel in controller.calibration.channels]
+
+    def stop(self, reason: str, fell: bool = False) -> None:
+        self.result.reason, self.result.fell = reason, fell
+        self.phase, self.phase_step, self.sit_from = SIT, 0, self.sent
+
+    def command(self, reading: ImuReading, contacts: np.ndarray | None, row: dict[str, Any]) -> np.ndarray | None:
+        """This tick's joint targets, or None when the sit-down is over."""
+        o, c = self.options, self.controller
+        if self.phase in (STAND, WALK):
+            worst = max(abs(reading.roll), abs(reading.pitch))
+            if worst > o.max_tilt:
+                axis = "roll" if abs(reading.roll) >= abs(reading.pitch) else "pitch"
+                value = reading.roll if axis == "roll" else reading.pitch
+                self.stop(
+                    f"fell: {axis} {value:+.2f} rad, beyond the training's termination tilt {o.max_tilt} rad", True
+                )
+            elif self.walk_limit is not None and self.result.walk_steps >= self.walk_limit:
+                self.stop(f"walked the {o.seconds:g} s asked for")
+        if self.phase == STAND:
+            steps = int(round(o.stand_seconds / self.dt))
+            if self.phase_step < steps:
+                self.phase_step += 1
+                return poses.blend(self.rest, self.stand, self.phase_step / steps)
+            self.phase = WALK
+            c.reset()
+        if self.phase == WALK:
+            readings = {"imu": reading.values()}
+            if contacts is not None and "contacts" in sensor_segments(c):
+                readings["contacts"] = contacts
+            obs = c.observation(**readings)
+            q = c.step(obs)
+            row.update(obs=obs, action=c.last_action.copy())
+            self.result.walk_steps += 1
+            return q
+        steps = int(round(o.sit_seconds / self.dt))
+        if self.phase_step >= steps:
+            return None
+        self.phase_step += 1
+        return poses.blend(self.sit_from, self.rest, self.phase_step / steps)
+
+
+def run(
+    bus: I2CBus,
+    controller: Controller,
+    options: RunOptions,
+    clock: Clock,
+    feet: Feet | None = None,
+    log: StepLog | None = None,
+) -> RunResult:
+    """Stand up, walk, sit down, release (module docstring). Hardware faults found before any
+    servo moved raise HardwareError; once the servos are driven, the run ends released."""
+    check_feet(controller, feet is not None)
+    result = RunResult("", log=log if log is not None else StepLog())
+    where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
+    pca = Pca9685(bus, options.pca_address)
+    pca.check(where)
+    imu = _start_imu(bus, options, clock, controller.control_dt)
+    result.chip = imu.chip.chip
+    signals = StopSignals()
+    robot = _Robot(controller, pca, options, result)
+    with signals.installed():
+        try:
+            _check_level(*imu.calibrate(clock), options.max_tilt)
+            result.log.meta.update(
+                control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, mount=options.mount, chip=result.chip
+            )
+            result.released = True  # from here on the servos are driven, and released at the end
+            pca.start(sleep=lambda s: sleep_for(clock, s))
+            _loop(robot, imu, feet, clock, signals)
+        except BaseException as exc:  # Ctrl-C outside the main thread, a chip that stopped answering
+            result.reason = result.reason or f"{type(exc).__name__}: {exc}"
+            raise
+        finally:
+            if result.released:
+                pca.release()
+            result.log.meta["reason"] = result.reason
+            result.log.save()
+    return result
+
+
+def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals: StopSignals) -> None:
+    result, controller = robot.result, robot.controller
+    schedule = Schedule(clock, controller.control_dt)
+    seen = 0
+    while True:
+        tick = schedule.wait()
+        reading = imu.read()
+        contacts = feet.read() if feet is not None else None
+        if len(signals.received) > seen:
+            seen = len(signals.received)
+            name = _describe_signal(signals.received[-1])
+            if robot.phase == SIT:
+                result.reason += f"; {name} during the sit-down: released at once"
+                break
+            robot.stop(f"{name} during the {'stand-up' if robot.phase == STAND else 'walk'}")
+        row = _row(tick, schedule.start, robot.phase, reading, contacts)
+        row.update(obs=np.full(controller.observation_dim, np.nan), action=np.full(14, np.nan))
+        q = robot.command(reading, contacts, row)
+        if q is None:
+            break
+        row["phase"] = robot.phase
+        row.update(compute=clock.now() - tick.woke, lateness=clock.now() - tick.deadline)
+        held = schedule.late(tick)
+        if not held:
+            robot.pulses = controller.pulse_widths(q)
+            robot.pca.write(robot.pulses, robot.channels)
+            robot.sent = q
+        schedule.finish(tick)
+        row.update(targets=q, pulses=robot.pulses, held=held, busy=clock.now() - tick.woke)
+        result.log.append(**row)
+        result.steps += 1
+        result.overruns, result.held, result.missed = schedule.overruns, schedule.held, schedule.missed
+    result.log.meta.update(overruns=schedule.overruns, missed=schedule.missed)
+
+
+def dry_run(
+    bus: I2CBus,
+    controller: Controller,
+    options: RunOptions,
+    clock: Clock,
+    report: Callable[[str], None],
+    feet: Feet | None = None,
+    log: StepLog | None = None,
+) -> RunResult:
+    """The sensors, read and printed at the control rate's schedule, no servo driven: the
+    PCA9685 is only looked for. Ends after --seconds or at a signal."""
+    result = RunResult("", log=log if log is not None else StepLog())
+    where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
+    Pca9685(bus, options.pca_address).check(where)
+    imu = _start_imu(bus, options, clock, controller.control_dt)
+    result.chip = imu.chip.chip
+    signals = StopSignals()
+    every = max(1, int(round(DRY_RUN_PRINT_S / controller.control_dt)))
+    with signals.installed():
+        try:
+            roll, pitch = imu.calibrate(clock)
+            bias = ", ".join(f"{b:+.4f}" for b in imu.gyro_bias)
+            report(
+                f"{result.chip} at 0x{options.imu_address:02x}; gyro offset ({bias}) rad/s; at rest roll "
+                f"{roll:+.3f} pitch {pitch:+.3f} rad; PCA9685 found at 0x{options.pca_address:02x} (not driven)"
+            )
+            result.log.meta.update(control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, mount=options.mount)
+            schedule = Schedule(clock, controller.control_dt)
+            limit = None if options.seconds is None else int(round(options.seconds / controller.control_dt))
+            while not signals.received and (limit is None or result.steps < limit):
+                tick = schedule.wait()
+                reading = imu.read()
+                contacts = feet.read() if feet is not None else None
+                row = _row(tick, schedule.start, DRY_RUN, reading, contacts)
+                row["compute"] = clock.now() - tick.woke
+                schedule.finish(tick)
+                row["busy"] = clock.now() - tick.woke
+                result.log.append(**row)
+                if result.steps % every == 0:
+                    feet_text = "" if contacts is None else " feet " + "".join(str(int(v)) for v in contacts)
+                    report(
+                        f"t {row['time']:6.2f} s  roll {reading.roll:+.3f} pitch {reading.pitch:+.3f} rad  gyro "
+                        + " ".join(f"{v:+.3f}" for v in reading.gyro)
+                        + " rad/s  accel "
+                        + " ".join(f"{v:+.2f}" for v in reading.accel)
+                        + f" m/s^2{feet_text}"
+                    )
+                result.steps += 1
+            result.overruns, result.missed = schedule.overruns, schedule.missed
+            result.reason = (
+                f"{_describe_signal(signals.received[0])}" if signals.received else f"read for {options.seconds:g} s"
+            )
+        finally:
+            result.log.meta["reason"] = result.reason
+            result.log.save()
+    return result

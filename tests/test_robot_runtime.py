@@ -1,0 +1,318 @@
+"""`spotbench robot run` end to end without a robot: the MPU-6050 driver and the PCA9685 on their
+register bytes (against the emulated chips, whose behaviour follows the datasheets), the attitude
+filter against the simulator's attitude, and the unchanged run loop driving the simulator through
+the emulated I2C bus: it walks as deploy-check does, sits down and releases on a fall and on
+Ctrl-C/SIGTERM, keeps its deadlines on a slow bus, and logs what replays."""
+
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+import pytest
+
+from spotbench.cli import main
+from spotbench.commands.deploy_check import deploy_check
+from spotbench.deploy import Controller, mpu6050, pca9685, poses
+from spotbench.deploy.attitude import TiltFilter
+from spotbench.deploy.i2c import HardwareError
+from spotbench.deploy.mounting import parse_mount
+from spotbench.deploy.pca9685 import Pca9685
+from spotbench.deploy.runtime import RunOptions, dry_run, termination_tilt
+from spotbench.deploy.steplog import SIT, STAND, WALK, read_log, replay
+from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.errors import UsageError
+from spotbench.evaluate.rehearsal import (
+    EmulatedBus,
+    EmulatedMpu6050,
+    EmulatedPca9685,
+    SimClock,
+    SimulatedFeet,
+    SimulatedRobot,
+    rehearse,
+    rotation_vector,
+)
+from spotbench.evaluate.watch import from_controller
+from spotbench.seeds import STUDY, block
+from spotbench.sim.sensors import roll_pitch
+
+
+@pytest.fixture(scope="module")
+def export(tiny_runs):
+    """A PPO policy trained with foot contacts (flat-contact), exported."""
+    return tiny_runs["ppo"][1]
+
+
+def _one_line(exc: pytest.ExceptionInfo) -> str:
+    text = str(exc.value)
+    assert "\n" not in text
+    return text
+
+
+# --- the chips ---------------------------------------------------------------------------------
+def test_mpu6050_driver_configures_and_decodes_as_the_register_map_says():
+    chip = EmulatedMpu6050(None, np.eye(3))
+    driver = mpu6050.Mpu6050(EmulatedBus({0x68: chip}), sleep=lambda s: None)
+    assert driver.start() == "MPU-6050"
+    r = chip.registers
+    # awake on the gyro PLL; DLPF 4; +-2000 deg/s (FS_SEL 3) and +-16 g (AFS_SEL 3) in bits 4:3
+    assert (r[0x6B], r[0x19], r[0x1A], r[0x1B], r[0x1C], r[0x1D]) == (0x01, 0, 4, 0x18, 0x18, 0)
+    # big-endian two's complement: accel z 0x0800 = 2048 counts = 1 g; gyro x 0xFF5C = -164 = -10 deg/s
+    r[0x3B:0x49] = bytes([0, 0, 0, 0, 0x08, 0x00, 0xF1, 0x60, 0xFF, 0x5C, 0, 0, 0x7F, 0xFF])
+    sample = driver.read()
+    assert sample.raw.tolist() == [0, 0, 2048, -3744, -164, 0, 32767]
+    assert sample.accel[2] == pytest.approx(9.81) and sample.gyro[0] == pytest.approx(math.radians(-10.0))
+    assert sample.gyro[2] == pytest.approx(math.radians(32767 / 16.4))  # full scale, 2000 deg/s
+    # an MPU-6500 is accepted and gets its accelerometer low-pass in ACCEL_CONFIG2
+    other = EmulatedMpu6050(None, np.eye(3), who_am_i=0x70)
+    assert mpu6050.Mpu6050(EmulatedBus({0x68: other}), sleep=lambda s: None).start() == "MPU-6500"
+    assert other.registers[0x1D] == 4
+
+
+def test_a_missing_or_wrong_imu_is_one_line():
+    with pytest.raises(HardwareError) as missing:
+        mpu6050.Mpu6050(EmulatedBus({}), bus_number=1).start()
+    assert "no IMU answered at 0x68 on I2C bus 1" in _one_line(missing)
+    with pytest.raises(HardwareError) as wrong:
+        mpu6050.Mpu6050(EmulatedBus({0x68: EmulatedMpu6050(None, np.eye(3), who_am_i=0x98)})).start()
+    assert "answered WHO_AM_I 0x98" in _one_line(wrong) and "0x68 MPU-6050, 0x70 MPU-6500" in str(wrong.value)
+    with pytest.raises(HardwareError) as no_pca:
+        Pca9685(EmulatedBus({})).check(" on I2C bus 1")
+    assert "no PCA9685 answered at 0x40 on I2C bus 1" in _one_line(no_pca)
+
+
+def test_the_emulated_pca9685_decodes_the_drivers_writes_as_the_datasheet_says():
+    chip = EmulatedPca9685()
+    bus = EmulatedBus({0x40: chip})
+    assert math.isnan(chip.pulse_us(0))  # power-on: asleep, every output full-off
+    bus.write_byte_data(0x40, pca9685.MODE1, pca9685.ALLCALL)  # awake, no auto-increment
+    bus.write_byte_data(0x40, pca9685.PRE_SCALE, 0x79)
+    assert chip.registers[pca9685.PRE_SCALE] == 0x1E  # PRE_SCALE is blocked while awake
+    bus.write_i2c_block_data(0x40, 0x06, [0, 0, 0x33, 0x01])  # without AI every byte lands in 0x06
+    assert list(chip.registers[0x06:0x0A]) == [0x01, 0, 0, pca9685.FULL]
+    driver = Pca9685(bus)
+    driver.start(sleep=lambda s: None)
+    assert chip.frequency_hz == pytest.approx(50.0, abs=0.05) and chip.registers[pca9685.MODE1] & pca9685.RESTART == 0
+    wanted = np.array([500.0, 1500.0, 2500.0])
+    driver.write(wanted, [0, 1, 15])
+    counts = (0x79 + 1) / pca9685.OSCILLATOR_HZ * 1e6  # one count, 4.88 us
+    assert [abs(chip.pulse_us(ch) - us) <= counts / 2 for ch, us in zip([0, 1, 15], wanted)] == [True] * 3
+    bus.write_i2c_block_data(0x40, 0x06 + 4 * 3, [0x00, 0x10, 0x00, 0x00])  # full-on bit
+    assert chip.pulse_us(3) == math.inf
+    driver.release()  # ALL_LED_OFF_H full-off reaches every channel
+    assert all(math.isnan(chip.pulse_us(ch)) for ch in range(16))
+
+
+def test_the_mount_is_a_rotation_chip_to_body():
+    assert np.array_equal(parse_mount("x,y,z"), np.eye(3))
+    upside_down = parse_mount("x,-y,-z")
+    assert np.array_equal(upside_down @ np.array([0.0, 0.0, -9.81]), [0.0, 0.0, 9.81])
+    quarter = parse_mount("y,-x,z")  # chip X points left: a forward rate shows on the chip's -Y
+    assert np.array_equal(quarter @ np.array([0.0, -1.0, 0.0]), [1.0, 0.0, 0.0])
+    for bad in ("x,y", "x,x,z", "x,y,-z", "a,b,c"):
+        with pytest.raises(UsageError) as err:
+            parse_mount(bad)
+        assert bad in _one_line(err)
+
+
+# --- the attitude filter against the simulator -------------------------------------------------
+FILTER_RMS_BOUND = 0.01
+FILTER_MAX_BOUND = 0.04
+
+
+def test_the_filter_tracks_the_simulators_roll_and_pitch_while_walking(export):
+    """Fed the body's true rate (its mean over each control step, which the chip's ~20 Hz low-pass
+    gives) and the simulator's true specific force, over walking episodes on flat and rough ground,
+    the filter stays within FILTER_RMS_BOUND RMS (the simulated IMU's own attitude noise is 0.01 rad)
+    and FILTER_MAX_BOUND at worst. Measured: RMS 0.004-0.006 roll, 0.008 pitch; max 0.020 (over
+    4 x 10 s: 0.0055, 0.0070, max 0.027)."""
+    controller = Controller.load(export)
+    errors = []
+    for terrain, seed in (("flat", 0), ("rough", 1)):
+        env = SpotMicroEnv(terrain=terrain, contact_sensing=True)
+        try:
+            obs, _ = env.reset(seed=seed)
+            state = env.world.state()
+            tilt = TiltFilter(env.dt)
+            tilt.reset(state.rotation.T @ np.array([0.0, 0.0, 9.81]))
+            controller.reset()
+            for _ in range(250):
+                obs, _, terminated, _, _ = env.step(controller.act(obs))
+                previous, state = state, env.world.state()
+                rate = rotation_vector(previous.rotation.T @ state.rotation) / env.dt
+                force = state.rotation.T @ ((state.linear_velocity - previous.linear_velocity) / env.dt + [0, 0, 9.81])
+                errors.append(np.subtract(tilt.update(rate, force), roll_pitch(state.rotation)))
+                assert not terminated
+        finally:
+            env.close()
+    errors = np.array(errors)
+    rms = np.sqrt((errors**2).mean(axis=0))
+    assert rms.max() < FILTER_RMS_BOUND and np.abs(errors).max() < FILTER_MAX_BOUND, (rms, np.abs(errors).max())
+
+
+# --- the run loop through the emulated hardware -------------------------------------------------
+def test_the_emulated_robot_walks_as_deploy_check_does(export, tiny_runs, tmp_path):
+    """On deploy-check's seeds, from the same standing start, the robot's loop (driver, filter,
+    12-bit pulses, calibration inverse) walks the distance the controller walks in the simulator's
+    own path. Measured on the tiny PPO policy's 1 s episodes: 0.168/0.164/0.158 m against
+    0.165/0.154/0.155 m (mean 4% apart)."""
+    check = deploy_check(export, episodes=3)
+    assert check["agree"], check["reason"]
+    assert check["seeds"] == block(STUDY, 3)
+    seconds = check["horizon"] * Controller.load(export).control_dt
+    runs = [
+        rehearse(Controller.load(export), seed=s, seconds=seconds, start="stand", log_path=tmp_path / f"{s}.npz")
+        for s in check["seeds"]
+    ]
+    theirs = np.array([row["distance"] for row in check["export"]])
+    mine = np.array([r.distance for r in runs])
+    assert abs(mine.mean() - theirs.mean()) < 0.1 * theirs.mean() and np.abs(mine - theirs).max() < 0.03
+    for r in runs:
+        calibration = r.robot.calibration
+        assert r.result.reason == f"walked the {seconds:g} s asked for" and not r.fell and r.result.released
+        assert r.result.walk_steps == check["horizon"] and r.result.overruns == r.result.held == 0
+        assert all(math.isnan(r.pca.pulse_us(ch)) for ch in range(16))  # released: full-off
+        seen = np.array(r.robot.pulses_seen)  # every pulse on the chip inside the calibration's limits
+        assert (seen >= calibration.min_us - 2.5).all() and (seen <= calibration.max_us + 2.5).all()
+        assert np.sqrt((r.attitude_error**2).mean()) < 0.02  # noisy IMU through the chip and filter
+    # the log reproduces: the same export replays the actions exactly, another one does not
+    log = read_log(tmp_path / f"{check['seeds'][0]}.npz")
+    assert set(np.unique(log["phase"])) == {WALK, SIT} and log["pulses"].shape == (len(log["phase"]), 12)
+    assert replay(log, Controller.load(export)).agrees
+    assert not replay(log, Controller.load(tiny_runs["ars"][1])).agrees
+
+
+def test_a_fall_sits_down_and_releases(export):
+    r = rehearse(Controller.load(export), seed=2, seconds=10.0, start="rest", tip_over=(3.6, 1.2))
+    assert r.result.fell and r.result.reason.startswith("fell: roll") and "0.7 rad" in r.result.reason
+    phases = r.result.log.column("phase")
+    assert phases[0] == STAND and phases[-1] == SIT and (phases == WALK).sum() < 40
+    assert (phases == SIT).sum() == round(poses.SIT_SECONDS / 0.02)  # the whole sit-down, then release
+    assert np.allclose(r.result.log.column("targets")[-1], poses.rest_pose())
+    assert r.result.released and all(math.isnan(r.pca.pulse_us(ch)) for ch in range(16))
+
+
+class _Signalling(SimClock):
+    """Sends this process real signals at given simulated times."""
+
+    schedule: list[tuple[float, signal.Signals]] = []
+
+    def sleep_until(self, t: float) -> None:
+        super().sleep_until(t)
+        while self.schedule and self.now() >= self.schedule[0][0]:
+            signal.raise_signal(self.schedule.pop(0)[1])
+
+
+@pytest.mark.parametrize(
+    ("signals", "reason", "sat_down"),
+    [
+        ([(1.6, signal.SIGINT)], "SIGINT (Ctrl-C) during the stand-up", True),
+        ([(3.5, signal.SIGTERM)], "SIGTERM during the walk", True),
+        (
+            [(1.6, signal.SIGINT), (2.0, signal.SIGINT)],
+            "SIGINT (Ctrl-C) during the stand-up; SIGINT (Ctrl-C) during the sit-down: released at once",
+            False,
+        ),
+    ],
+)
+def test_ctrl_c_and_sigterm_release_the_servos(export, signals, reason, sat_down):
+    _Signalling.schedule = list(signals)
+    previous = signal.getsignal(signal.SIGINT)
+    r = rehearse(Controller.load(export), seed=0, seconds=None, start="rest", clock_type=_Signalling)
+    assert signal.getsignal(signal.SIGINT) is previous  # the loop's handlers are gone again
+    assert r.result.reason == reason and r.result.released
+    assert all(math.isnan(r.pca.pulse_us(ch)) for ch in range(16))
+    sits = (r.result.log.column("phase") == SIT).sum()
+    assert sits == round(poses.SIT_SECONDS / 0.02) if sat_down else 0 < sits < 25
+
+
+def test_the_loop_keeps_absolute_deadlines_and_holds_late_commands(export):
+    """At 30 kHz the twelve channel writes take 22 ms of a 20 ms period: a step overruns, the next
+    starts 7 ms late, its command is ready 12 ms after its deadline (> the 10 ms margin) and is held;
+    the deadlines stay on the grid start + k*dt."""
+    r = rehearse(Controller.load(export), seed=0, seconds=1.0, start="stand", bus_hz=30_000)
+    log, res = r.result.log, r.result
+    held = log.column("held")
+    assert res.overruns > 20 and res.held == held.sum() > 20 and res.missed == 0
+    k = log.column("time") / 0.02
+    assert np.allclose(k, np.round(k), atol=1e-9) and np.all(np.diff(np.round(k)) == 1)
+    pulses = log.column("pulses")
+    late = np.flatnonzero(held)
+    assert late[0] > 0 and np.array_equal(pulses[late], pulses[late - 1])  # the last command held
+    lateness = log.column("lateness")
+    assert (lateness[held] > 0.01).all() and (lateness[~held] <= 0.01).all() and lateness[held].max() < 0.02
+
+
+def test_a_rotated_mount_reads_the_same_and_a_wrong_one_is_refused(export):
+    quarter = parse_mount("y,-x,z")
+    plain = rehearse(Controller.load(export), seed=1, seconds=0.5, start="stand")
+    turned = rehearse(Controller.load(export), seed=1, seconds=0.5, start="stand", mount=quarter)
+    assert np.array_equal(plain.result.log.column("attitude"), turned.result.log.column("attitude"))
+    assert np.array_equal(plain.result.log.column("targets"), turned.result.log.column("targets"))
+    assert not np.array_equal(plain.result.log.column("raw"), turned.result.log.column("raw"))
+    with pytest.raises(HardwareError) as err:
+        rehearse(Controller.load(export), seed=1, seconds=0.5, start="stand", chip_mount=parse_mount("x,-y,-z"))
+    assert "tell --mount how the IMU is mounted" in _one_line(err)
+
+
+def test_the_robot_commands_end_to_end(export, tmp_path, capsys):
+    log = tmp_path / "sim.npz"
+    assert main(["robot", "sim", str(export), "--seconds", "1", "--log", str(log)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1].startswith("stopped: walked the 1 s asked for; servos released (full-off)")
+    assert main(["robot", "replay", str(log), str(export)]) == 0
+    assert capsys.readouterr().out.strip().endswith("reproduced")
+    for args, words in (
+        (["robot", "run", str(export), "--bus", "99", "--feet", "17,27,22,23", "--dry-run"], "no I2C bus /dev/i2c-99"),
+        (["robot", "run", str(export)], "trained with foot contacts"),
+        (["robot", "run", str(export), "--imu-address", "0x90"], "outside the 7-bit I2C address range"),
+        (["robot", "run", str(export), "--mount", "x,y,-z"], "mirror image"),
+        (["robot", "replay", str(tmp_path / "none.npz"), str(export)], "missing log"),
+    ):
+        assert main(args) == 2, args
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0], (args, lines)
+    assert not log.with_name(".sim.tmp.npz").exists()
+
+
+def test_dry_run_reads_the_sensors_and_never_writes_the_servo_board(export):
+    controller = Controller.load(export)
+    env = SpotMicroEnv(config=from_controller(controller).env_config(seconds=1.0))
+    try:
+        env.reset(seed=0)
+        robot = SimulatedRobot(env, controller.calibration, np.random.default_rng(0))
+        clock = SimClock(robot)
+        board = EmulatedPca9685()
+        power_on = bytes(board.registers)
+        bus = EmulatedBus({0x40: board, 0x68: EmulatedMpu6050(robot, np.eye(3))}, clock)
+        lines: list[str] = []
+        options = RunOptions(max_tilt=termination_tilt(controller), seconds=1.0)
+        result = dry_run(bus, controller, options, clock, lines.append, SimulatedFeet(robot))
+    finally:
+        env.close()
+    assert bytes(board.registers) == power_on  # not one register written
+    assert result.reason == "read for 1 s" and result.steps == 50 and len(lines) == 1 + 2
+    assert lines[0].startswith("MPU-6050 at 0x68; gyro offset") and "feet 1111" in lines[1]
+    attitude = result.log.column("attitude")
+    assert np.abs(attitude).max() < 0.05 and abs(result.log.column("accel")[:, 2].mean() - 9.81) < 0.3
+
+
+def test_a_committed_study_export_takes_its_fall_limit_from_the_run_beside_it():
+    """The verdict study's exports predate controller.json's termination record; each sits in its
+    run directory, whose config.json has the tilt the policy was trained to fall at."""
+    from pathlib import Path
+
+    from spotbench.deploy.bundle import ExportError
+
+    export = (
+        Path(__file__).parent.parent / "docs" / "verdict-study" / "runs" / "ars" / "flat-contact" / "seed4" / "export"
+    )
+    controller = Controller.load(export)
+    assert "termination" not in controller.spec
+    assert termination_tilt(controller, None, export) == 0.7
+    assert termination_tilt(controller, 0.5, export) == 0.5
+    with pytest.raises(UsageError, match="looser"):
+        termination_tilt(controller, 0.9, export)
+    with pytest.raises(ExportError, match="--max-tilt"):
+        termination_tilt(controller)
