@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 
 import pytest
@@ -79,25 +78,17 @@ def test_bad_sim2sim_input_is_a_one_line_error(tmp_path, capsys):
         assert err.startswith("spotbench: error:") and "\n" not in err, args
 
 
-def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_transfer_gap(tiny_runs, tmp_path, capsys):
+def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_transfer_gap(
+    one_run_study, tiny_runs, tmp_path, capsys
+):
     """A shareable study's run as it keeps it (config, status, curve, export; no pickle), and a run
     not finished: `sim2sim STUDY_DIR` writes RUN/eval/sim2sim.json for the first only, and a second
     call computes nothing."""
     from spotbench.report.build import write_report
     from spotbench.study.layout import run_dir
-    from spotbench.study.spec import make_spec
 
-    run, export = tiny_runs["ars"]
-    study = tmp_path / "study"
-    spec = make_spec("verdict", algos=("ars",), seeds=1, horizon=50)
-    study.mkdir()
-    (study / "study.json").write_text(json.dumps(spec.as_dict()))
+    study = one_run_study
     kept = run_dir(study, "ars", "flat-contact", 0)
-    kept.mkdir(parents=True)
-    for name in ("config.json", "status.json", "learning_curve.csv"):
-        shutil.copy(run / name, kept / name)
-    shutil.copytree(export, kept / "export")
-    run_dir(study, "ars", "rough-no-contact", 0).mkdir(parents=True)
 
     assert main(["sim2sim", str(study), "--episodes", "2"]) == 0
     out = capsys.readouterr().out
@@ -108,7 +99,7 @@ def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_trans
     assert result["path"] == "runs/ars/flat-contact/seed0" and result["seeds"] == block(SIM2SIM, 2)
     assert (result["terrain"], result["horizon"]) == ("flat", 50)
     # the same numbers as for the run on its own
-    alone = sim2sim_path(run, episodes=2)
+    alone = sim2sim_path(tiny_runs["ars"][0], episodes=2)
     assert result["summary"] == alone["summary"] and result["gap"] == alone["gap"]
 
     before = path.read_bytes()

@@ -61,20 +61,11 @@ def test_a_run_is_stressed_beside_the_open_loop_gait_on_the_same_episodes(tiny_r
     assert "unknown stress family 'nope'" in capsys.readouterr().err
 
 
-def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(tiny_runs, tmp_path, capsys):
+def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(one_run_study, tmp_path, capsys):
     from spotbench.report.data import load_study
 
-    run, export = tiny_runs["ars"]
-    study = tmp_path / "study"
-    spec = make_spec("verdict", algos=("ars",), seeds=1, horizon=50)
-    study.mkdir()
-    (study / "study.json").write_text(json.dumps(spec.as_dict()))
+    study = one_run_study
     kept = run_dir(study, "ars", "flat-contact", 0)
-    kept.mkdir(parents=True)
-    for name in ("config.json", "status.json", "learning_curve.csv"):
-        shutil.copy(run / name, kept / name)
-    shutil.copytree(export, kept / "export")
-    run_dir(study, "ars", "rough-no-contact", 0).mkdir(parents=True)
     args = ["stress", str(study), "--episodes", "1", "--families", "friction", "--workers", "2"]
     assert main(args) == 0
     out = capsys.readouterr().out
