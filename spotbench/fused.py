@@ -15,7 +15,8 @@ hardware, exactly what the AVX-512 kernels gave the committed studies.
 The fma itself: Python's math.fma (3.13 and later), else the C library's fma through ctypes (glibc,
 macOS, the Windows UCRT; each correctly rounded, in hardware or software), checked once on a case
 that an unfused multiply-add gets wrong, else exact rational arithmetic. Each call costs about
-0.5 us through ctypes: the env's 56 per control step are about 3 % of its step time.
+0.5 us through ctypes, the env's 56 per control step under 30 us of a step of about 1 ms:
+benchmarks/cpu_agreement.py measured the env at 1001 env steps/s with these and with numpy's @.
 """
 
 from __future__ import annotations

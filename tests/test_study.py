@@ -268,6 +268,7 @@ def test_what_is_not_a_duration_is_refused(text):
 # --- the verdict preset, part of a study now, shareable runs, restarts ---------------------------
 VERDICT_TINY = {
     "algos": ("ars", "ppo"),
+    "scenario_list": ("flat-contact", "rough-no-contact"),  # the verdict study's first two, to stay quick
     "seeds": 1,
     "steps": 800,
     "horizon": 40,
