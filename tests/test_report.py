@@ -680,3 +680,18 @@ def test_a_study_with_one_sensing_per_terrain_has_no_contact_section(tmp_path):
     study = make_study(tmp_path / "study")
     assert "What contact sensing is worth" not in _report(study)
     assert contact_claim(load_study(study)) is None
+
+
+def test_a_growing_study_judges_each_claim_on_the_scenarios_with_enough_runs_and_says_which_wait(tmp_path):
+    study = make_study(tmp_path / "study", spec_changes={"terrains": ["flat", "rough"]})
+    for folder in [study / "open-loop", *(study / "runs" / algo for algo in ALGOS)]:
+        shutil.copytree(folder / "flat-contact", folder / "rough-contact")
+    for seed in (1, 2):  # rough-contact has one SAC run so far
+        shutil.rmtree(study / "runs" / "sac" / "rough-contact" / f"seed{seed}")
+    data = load_study(study)
+    slip = claim_row(data, CLAIMS[1])  # "SAC has the lowest foot slip in all scenarios"
+    assert slip.claim.endswith("(judged on flat-contact; rough-contact: fewer than 3 runs of each algorithm yet)")
+    assert slip.verdict.startswith("supported")  # on flat-contact's 3 runs per cell, not "1 run per cell"
+    shutil.rmtree(study / "runs" / "sac" / "flat-contact" / "seed2")  # no scenario is complete: all are judged
+    sparse = claim_row(load_study(study), CLAIMS[1])
+    assert "judged on" not in sparse.claim and sparse.verdict.startswith("not resolved: 1 run per cell")

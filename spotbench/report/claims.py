@@ -143,17 +143,38 @@ class Scope:
 
 
 def claim_scope(data: StudyData, claim: Claim) -> Scope:
-    """The scenarios and conditions of this study that a claim is judged on."""
+    """The scenarios and conditions of this study that a claim is judged on: those of its scope
+    where every algorithm has MIN_SEEDS_FOR_VERDICT runs, when any has (a study still growing,
+    as the verdict study into its last two scenarios, is judged where it can be, and says which
+    scenarios wait for runs); otherwise all of its scope, whose verdict then says how few runs
+    there are."""
     rough = [s for s in data.scenarios if s.startswith("rough")]
     if claim.scope == "rough" and not rough:
         flat = [s for s in data.scenarios if s.startswith("flat")]
-        return Scope(flat, cross_condition, " (ours: flat-trained policies evaluated on rough terrain)")
+        return _judged_where_complete(
+            data, Scope(flat, cross_condition, " (ours: flat-trained policies evaluated on rough terrain)")
+        )
     scenarios = {
         "flat-contact": [s for s in data.scenarios if s == "flat-contact"],
         "all": data.scenarios,
         "rough": rough,
     }[claim.scope]
-    return Scope(scenarios, own_condition, "")
+    return _judged_where_complete(data, Scope(scenarios, own_condition, ""))
+
+
+def _judged_where_complete(data: StudyData, scope: Scope) -> Scope:
+    def runs(algo: str, scenario: str) -> int:
+        return sum(1 for a, sc, _ in data.runs if (a, sc) == (algo, scenario))
+
+    complete = [sc for sc in scope.scenarios if all(runs(a, sc) >= MIN_SEEDS_FOR_VERDICT for a in data.spec.algos)]
+    waiting = [sc for sc in scope.scenarios if sc not in complete]
+    if not complete or not waiting:
+        return scope
+    note = (
+        f"{scope.note} (judged on {', '.join(complete)}; {', '.join(waiting)}: "
+        f"fewer than {MIN_SEEDS_FOR_VERDICT} runs of each algorithm yet)"
+    )
+    return Scope(complete, scope.condition, note)
 
 
 def seeded_scores(data: StudyData, claim: Claim, scope: Scope) -> dict[str, Seeded]:
