@@ -28,6 +28,7 @@ BLOCKS = {
     "summary": ("## Summary", False),
     "policies": ("## Pretrained policies", True),
     "contact": ("## What contact sensing is worth (the same algorithm with and without it)", True),
+    "robustness": ("## Robustness beyond training (stress suite)", True),
     "transfer": ("## Transfer to another engine (sim-to-sim)", True),
 }
 """README block -> the report section it copies, and whether only that section's first table."""

@@ -176,3 +176,26 @@ def test_a_corrupt_stress_result_is_a_one_line_error(tmp_path):
     path.write_text(json.dumps({"policy": {"nominal": {}}}))
     with pytest.raises(UsageError, match="not a stress result"):
         load_stress(data)
+
+
+def test_the_pretrained_policies_table_gives_a_robot_owner_each_exports_worst_family_and_largest_push(tmp_path):
+    """On the committed verdict study's ARS flat-contact seed 0, with its committed stress result."""
+    from pathlib import Path
+
+    from spotbench.report.data import load_study
+    from spotbench.report.policies import policies_section
+    from spotbench.report.robustness import OWNER_HEADER
+
+    committed = Path(__file__).parent.parent / "docs" / "verdict-study"
+    study = tmp_path / "study"
+    shutil.copytree(committed / "open-loop" / "flat-contact", study / "open-loop" / "flat-contact")
+    spec = json.loads((committed / "study.json").read_text()) | {"algos": ["ars"], "scenario_list": ["flat-contact"]}
+    (study / "study.json").write_text(json.dumps(spec))
+    shutil.copytree(committed / "runs" / "ars" / "flat-contact" / "seed0", run_dir(study, "ars", "flat-contact", 0))
+    lines = policies_section(load_study(study), tmp_path)
+    header = next(line for line in lines if line.startswith("| run (its export/)"))
+    assert header.endswith(" | ".join(OWNER_HEADER) + " |")
+    (row,) = [line for line in lines if line.startswith(f"| `{run_dir(study, 'ars', 'flat-contact', 0)}`")]
+    assert "**(recommended)**" in row and row.endswith(" N·s |")  # the only export of its scenario
+    (study / "runs" / "ars" / "flat-contact" / "seed0" / "eval" / "stress.json").unlink()
+    assert "largest push survived" not in "\n".join(policies_section(load_study(study), tmp_path))

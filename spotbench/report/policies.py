@@ -13,6 +13,7 @@ from pathlib import Path
 
 from spotbench.report.data import StudyData, own_condition
 from spotbench.report.markdown import table
+from spotbench.report.robustness import OWNER_HEADER, load_stress, owner_cells, owner_view
 from spotbench.scenarios import parse_scenario
 from spotbench.study.layout import run_dir
 
@@ -52,7 +53,11 @@ def _percent(fraction: float) -> str:
 
 
 def policies_section(data: StudyData, out: Path) -> list[str]:
-    """The section's Markdown (nothing when no run of the study has an export)."""
+    """The section's Markdown (nothing when no run of the study has an export). With stress results
+    (`spotbench stress STUDY_DIR`), what a robot owner choosing an export needs besides: its worst
+    family's robustness, the largest push it survives, and the recommended export of each scenario
+    (report/robustness.py's owner_view)."""
+    views = owner_view(load_stress(data))
     rows = []
     for scenario in data.scenarios:
         condition = own_condition(scenario)
@@ -72,6 +77,7 @@ def policies_section(data: StudyData, out: Path) -> list[str]:
                         f"{value:.1f} ({episodes} episodes)",
                         f"{gait:.1f}",
                         _percent(falls.get(seed, math.nan)),
+                        *(owner_cells(views.get((algo, scenario, seed))) if views else []),
                     ]
                 )
     if not rows:
@@ -82,8 +88,16 @@ def policies_section(data: StudyData, out: Path) -> list[str]:
         "Every run that keeps its pickle-free export, with its mean return (Σ eq. 5 reward per episode, randomized "
         "physics, its own scenario) on the study's evaluation seeds, which no training run sees, beside the open-loop "
         "gait's on the same episodes; *best* marks each algorithm's best seed in each scenario. Watch one with "
-        "`spotbench walk --policy RUN_DIR --gif FILE`; docs/robot.md puts one on a robot.",
+        "`spotbench walk --policy RUN_DIR --gif FILE`; docs/robot.md puts one on a robot."
+        + (
+            " With the stress suite's results: each export's worst perturbation family and its robustness there "
+            "(mean return over the family's levels / its nominal return), the largest push it survived without a "
+            "fall, and *recommended*: the export of each scenario whose worst family is least bad (see *Robustness "
+            "beyond training*)."
+            if views
+            else ""
+        ),
         "",
     ]
     header = ["run (its export/)", "policy", "scenario", "held-out return", "open-loop gait", "falls"]
-    return lines + table(header, rows)
+    return lines + table(header + (OWNER_HEADER if views else []), rows)
