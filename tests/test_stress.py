@@ -160,6 +160,13 @@ def test_robustness_is_judged_from_curves_with_intervals_and_leave_one_out(tmp_p
     recommended = [k for k, v in views.items() if v.recommended]
     assert sorted(recommended) == [("sac", "flat-contact", 4), ("sac", "rough-no-contact", 4)]
 
+    for seed in range(3):  # a stress run under way: PPO's rough-ground runs not stressed yet
+        del stress.runs[("ppo", "rough-no-contact", seed)]
+    partial = {r.claim.split(" (")[0]: r for r in robustness_claims(data, stress)}
+    note = "(judged on flat-contact; rough-no-contact: stress results of fewer than 3 runs of each algorithm yet)"
+    assert all(r.claim.endswith(note) for r in partial.values())
+    assert partial["SAC is the most robust to sensing noise"].verdict == "supported"  # on flat-contact's full cells
+
 
 def test_a_study_without_stress_results_has_no_section(tmp_path):
     data = StudyData(tmp_path, make_spec("verdict", algos=("ars",), seeds=1, horizon=50))

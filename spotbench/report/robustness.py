@@ -45,7 +45,14 @@ from spotbench.evaluate.stress_families import FAMILIES, FAMILY, GROUPS, RESULT_
 from spotbench.fileio import read_json  # noqa: E402
 from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate  # noqa: E402
 from spotbench.report.budget import budget_note  # noqa: E402
-from spotbench.report.claims import BOOTSTRAP_SAMPLES, ClaimRow, Seeded, _judge, leave_one_out  # noqa: E402
+from spotbench.report.claims import (  # noqa: E402
+    BOOTSTRAP_SAMPLES,
+    MIN_SEEDS_FOR_VERDICT,
+    ClaimRow,
+    Seeded,
+    _judge,
+    leave_one_out,
+)
 from spotbench.report.data import StudyData  # noqa: E402
 from spotbench.report.figures import COLORS, _finite, _save  # noqa: E402
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability, table  # noqa: E402
@@ -144,9 +151,24 @@ def load_stress(data: StudyData) -> StressData:
     return out
 
 
-def _scenarios(stress: StressData) -> list[str]:
-    """The stressed runs' scenarios, in the paper's order (which is the alphabet's)."""
+def _stressed_scenarios(stress: StressData) -> list[str]:
+    """Every scenario with a stressed run, in the paper's order (which is the alphabet's)."""
     return sorted({sc for _, sc, _ in stress.runs})
+
+
+def _scenarios(stress: StressData) -> list[str]:
+    """The scenarios the section and its claims pool over: those where every stressed algorithm has
+    MIN_SEEDS_FOR_VERDICT stressed runs, when any has (a stress run still under way is judged where
+    its cells are full, not on a mixture where one algorithm's runs are missing); else all."""
+    algos = {a for a, _, _ in stress.runs}
+
+    def full(scenario: str) -> bool:
+        return all(
+            sum(1 for a, sc, _ in stress.runs if (a, sc) == (algo, scenario)) >= MIN_SEEDS_FOR_VERDICT for algo in algos
+        )
+
+    complete = [sc for sc in _stressed_scenarios(stress) if full(sc)]
+    return complete or _stressed_scenarios(stress)
 
 
 def _at_level(stress: StressData, algo: str, scenario: str, family: str, metric: str) -> list[tuple[float, Estimate]]:
@@ -298,6 +320,12 @@ def robustness_claims(data: StudyData, stress: StressData | None = None) -> list
 def _claim_row(data: StudyData, stress: StressData, claim: RobustnessClaim) -> ClaimRow:
     families = [name for name in claim.families if name in stress.families()]
     text = f"{claim.text} ({claim.reading})"
+    waiting = [sc for sc in _stressed_scenarios(stress) if sc not in _scenarios(stress)]
+    if waiting:
+        text += (
+            f" (judged on {', '.join(_scenarios(stress))}; {', '.join(waiting)}: stress results of fewer than "
+            f"{MIN_SEEDS_FOR_VERDICT} runs of each algorithm yet)"
+        )
     others = [a for a in data.spec.algos if a != claim.best]
     seeded = {a: _tasks(stress, a, families) for a in data.spec.algos} if families else {}
     runs = {a: _values(s) for a, s in seeded.items()}
@@ -357,6 +385,9 @@ def robustness_section(data: StudyData, out: Path) -> list[str]:
         return []
     algos = [a for a in data.spec.algos if any(k[0] == a for k in stress.runs)]
     scenarios = _scenarios(stress)
+    used = sum(1 for _, sc, _ in stress.runs if sc in scenarios)
+    waiting = [sc for sc in _stressed_scenarios(stress) if sc not in scenarios]
+    later = f"; {', '.join(waiting)}: too few runs stressed yet, left out" if waiting else ""
     counts = sorted({len(r["seeds"]) for r in stress.runs.values()})
     episodes = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
     dropped = sorted(k for k, r in stress.runs.items() if not r["nominal"]["return_mean"] > 0)
@@ -364,7 +395,7 @@ def robustness_section(data: StudyData, out: Path) -> list[str]:
         "## Robustness beyond training (stress suite)",
         "",
         f"Each run's final policy, and the open-loop gait on the same episodes, under perturbations beyond the "
-        f"training randomization (`spotbench stress STUDY_DIR`; {len(stress.runs)} runs of {', '.join(scenarios)}), "
+        f"training randomization (`spotbench stress STUDY_DIR`; {used} runs of {', '.join(scenarios)}{later}), "
         f"each family at its nominal and at increasing levels, {episodes} episodes per level on the stress seeds "
         "(the same at every level; randomized physics as in training). A run's *normalized return* at a level is its "
         "return there over its own nominal return; its *robustness* in a family is the mean normalized return over "
