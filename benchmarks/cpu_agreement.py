@@ -32,14 +32,6 @@ STUDY = ROOT / "docs" / "verdict-study" / "open-loop"
 CONDITIONS = {"flat-contact": "flat-contact-randomized", "rough-no-contact": "rough-no-contact-randomized"}
 
 
-def avx2_kernels() -> dict[str, str]:
-    """Environment variables under which a new process takes an AVX2-only CPU's kernels."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-
-    above = [f for f in __cpu_dispatch__ if f != "X86_V3" and __cpu_features__.get(f)]
-    return {"OPENBLAS_CORETYPE": "Haswell"} | ({"NPY_DISABLE_CPU_FEATURES": " ".join(above)} if above else {})
-
-
 def use_numpy_products() -> None:
     """The env's products as before issue #30: numpy's @, that is OpenBLAS's kernels."""
     import numpy as np
@@ -96,10 +88,10 @@ def main() -> None:
     if args.measure:
         print(json.dumps(measure(args.measure, episodes)))
         return
-    from spotbench.machine import cpu_record, describe
+    from spotbench.machine import avx2_kernel_environment, cpu_record, describe
 
     rows = {}
-    for kernels, extra in (("this CPU's", {}), ("an AVX2 CPU's", avx2_kernels())):
+    for kernels, extra in (("this CPU's", {}), ("an AVX2 CPU's", avx2_kernel_environment())):
         for products in ("fused", "numpy"):
             command = [sys.executable, __file__, "--measure", products]
             command += ["--episodes", str(episodes)] if episodes else []

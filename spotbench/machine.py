@@ -58,3 +58,13 @@ def describe(record: dict[str, Any]) -> str:
 def machine_line() -> str:
     """'2-core x86_64 (Intel(R) Xeon(R) Processor)': the machine a measurement ran on."""
     return f"{os.cpu_count()}-core {platform.machine()} ({cpu_model()})"
+
+
+def avx2_kernel_environment() -> dict[str, str]:
+    """Environment variables under which a new process takes the kernels an AVX2-only CPU (an AMD
+    EPYC up to Zen 3) takes: OpenBLAS's Haswell kernels and numpy's dispatch without its AVX-512
+    targets. How tests and benchmarks check the AVX2 path on an AVX-512 machine (issue #30)."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    above = [f for f in __cpu_dispatch__ if f != "X86_V3" and __cpu_features__.get(f)]
+    return {"OPENBLAS_CORETYPE": "Haswell"} | ({"NPY_DISABLE_CPU_FEATURES": " ".join(above)} if above else {})

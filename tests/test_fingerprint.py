@@ -14,7 +14,7 @@ import pytest
 
 import spotbench
 from spotbench.envs.config import EnvConfig, env_config_for
-from spotbench.machine import cpu_flags
+from spotbench.machine import avx2_kernel_environment, cpu_flags
 from spotbench.robot import spec as robot
 from spotbench.sim.config import PhysicsConfig
 from spotbench.train.fingerprint import (
@@ -50,15 +50,6 @@ def test_the_env_fingerprint_is_the_same_in_another_process(default_env):
     assert out.stdout.strip() == default_env
 
 
-def _avx2_software_path() -> dict[str, str]:
-    """Environment variables that make a new process's libraries take the kernels of an AVX2-only
-    CPU (an AMD EPYC up to Zen 3): OpenBLAS's Haswell kernels, numpy's dispatch without X86_V4."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-
-    above_avx2 = [f for f in __cpu_dispatch__ if f != "X86_V3" and __cpu_features__.get(f)]
-    return {"OPENBLAS_CORETYPE": "Haswell"} | ({"NPY_DISABLE_CPU_FEATURES": " ".join(above_avx2)} if above_avx2 else {})
-
-
 @pytest.mark.skipif(not {"avx2", "fma"} <= cpu_flags(), reason="the AVX2 kernels need an x86 CPU with AVX2 and FMA")
 def test_the_env_fingerprint_is_the_same_with_an_avx2_cpus_kernels(default_env):
     """Issue #30: before spotbench.fused, an AMD EPYC (AVX2 only) got 939ef78e32c37f4b, what this
@@ -67,7 +58,7 @@ def test_the_env_fingerprint_is_the_same_with_an_avx2_cpus_kernels(default_env):
     import os
 
     code = "from spotbench.train.fingerprint import compute_env_fingerprint as f; print(f())"
-    env = os.environ | _avx2_software_path()
+    env = os.environ | avx2_kernel_environment()
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True, env=env)
     assert out.stdout.strip() == default_env
 
