@@ -27,7 +27,7 @@ def register_study(sub: argparse._SubParsersAction) -> None:
         choices=tuple(PRESETS),
         default="quick",
         help=(
-            "quick (under 30 min on 2 cores), verdict (ARS, SAC, PPO x flat-contact and rough-no-contact x 5 seeds "
+            "quick (under 30 min on 2 cores), verdict (ARS, SAC, PPO x the paper's four scenarios x 5 seeds "
             "x 300 k steps, its finished runs exported pickle-free for sharing) or paper (the full grid)"
         ),
     )
