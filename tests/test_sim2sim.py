@@ -98,6 +98,8 @@ def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_trans
     result = json.loads(path.read_text())
     assert result["path"] == "runs/ars/flat-contact/seed0" and result["seeds"] == block(SIM2SIM, 2)
     assert (result["terrain"], result["horizon"]) == ("flat", 50)
+    trained = json.loads((kept / "config.json").read_text())["fingerprint"]["env"]
+    assert result["fingerprint"]["env"] == trained  # computed by the code the run was trained with
     # the same numbers as for the run on its own
     alone = sim2sim_path(tiny_runs["ars"][0], episodes=2)
     assert result["summary"] == alone["summary"] and result["gap"] == alone["gap"]
@@ -108,6 +110,7 @@ def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_trans
     assert path.read_bytes() == before
     text = write_report(study).read_text()
     assert "## Transfer to another engine (sim-to-sim)" in text and "| ARS | flat-contact | 1 |" in text
+    assert "Sim-to-sim results computed at" in text and f"with the runs' env fingerprint `{trained}`" in text
 
     assert main(["sim2sim", str(study), "--json", str(tmp_path / "x.json")]) == 2
     assert "give one run's directory instead" in capsys.readouterr().err

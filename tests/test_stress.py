@@ -62,6 +62,7 @@ def test_a_run_is_stressed_beside_the_open_loop_gait_on_the_same_episodes(tiny_r
 
 
 def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(one_run_study, tmp_path, capsys):
+    from spotbench.errors import UsageError
     from spotbench.report.data import load_study
 
     study = one_run_study
@@ -75,6 +76,9 @@ def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(on
     gait = json.loads((open_loop_dir(study, "flat-contact") / "eval" / "stress.json").read_text())
     assert policy["path"] == "runs/ars/flat-contact/seed0" and policy["policy"]["terrain"] == "flat"
     assert gait["open_loop"]["policy"] == "open-loop gait" and gait["open_loop"]["seeds"] == block(STRESS, 1)
+    trained = json.loads((kept / "config.json").read_text())["fingerprint"]["env"]
+    for record in (policy["policy"], gait["open_loop"]):  # the code that computed each, the run's own
+        assert record["fingerprint"]["env"] == trained and set(record["commit"] or {}) <= {"sha", "dirty"}
     before = (kept / "eval" / "stress.json").read_bytes()
     assert main(args) == 0
     assert "already has runs/ars/flat-contact/seed0/eval/stress.json" in capsys.readouterr().out
@@ -83,6 +87,18 @@ def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(on
     assert (
         "## Robustness beyond training (stress suite)" in lines and (tmp_path / "fig_robustness_friction.png").is_file()
     )
+    assert any(f"with the runs' env fingerprint `{trained}`" in line for line in lines)
+    # a result computed by another simulation is named as such, not pooled silently
+    written = json.loads((kept / "eval" / "stress.json").read_text())
+    written["policy"]["fingerprint"]["env"] = "0123456789abcdef"
+    (kept / "eval" / "stress.json").write_text(json.dumps(written))
+    lines = robustness_section(load_study(study), tmp_path)
+    named = "another env fingerprint than the runs'** (`0123456789abcdef`: ARS flat-contact seed 0)"
+    assert any(named in line for line in lines)
+    written["policy"]["fingerprint"]["env"] = 7
+    (kept / "eval" / "stress.json").write_text(json.dumps(written))
+    with pytest.raises(UsageError, match=r"corrupt file .*stress\.json: fingerprints and the commit must be strings"):
+        robustness_section(load_study(study), tmp_path)
     assert main(["stress", str(study), "--json", str(tmp_path / "x.json")]) == 2
 
 

@@ -38,6 +38,7 @@ from spotbench.fileio import read_json
 from spotbench.scenarios import TERRAINS, parse_scenario
 from spotbench.seeds import SIM2SIM, block
 from spotbench.sim.config import other_engine
+from spotbench.train.fingerprint import environment_provenance
 
 RESULT_FILE = "sim2sim.json"
 """Where a study keeps a run's results: RUN/eval/sim2sim.json."""
@@ -146,6 +147,7 @@ def sim2sim(
     if reference is None:
         reference = {engine: run(gait, engine) for engine in (own, other)}
     beats = {engine: _beats_open_loop(rows[engine], reference[engine]) for engine in (own, other)}
+    config = walker.env_config(terrain, True, seconds)
     return {
         "policy": walker.label,
         "trained_in": own,
@@ -154,7 +156,7 @@ def sim2sim(
         "sensing": "contact" if walker.contact_sensing else "no-contact",
         "randomize": True,
         "seconds": seconds,
-        "horizon": walker.env_config(terrain, True, seconds).horizon,
+        "horizon": config.horizon,
         "seeds": seeds,
         "summary": {
             "policy": {engine: summarize(rows[engine]) for engine in (own, other)},
@@ -167,6 +169,7 @@ def sim2sim(
             "policy": {engine: [m.as_dict() for m in rows[engine]] for engine in (own, other)},
             "open_loop": {engine: [m.as_dict() for m in reference[engine]] for engine in (own, other)},
         },
+        **environment_provenance(config),  # the code that computed it, to tell it from its run's
     }
 
 

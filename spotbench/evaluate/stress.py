@@ -61,6 +61,7 @@ from spotbench.evaluate.stress_families import ENGINE, FAMILY, NOMINAL, Family, 
 from spotbench.evaluate.watch import OPEN_LOOP, Walker, load_walker
 from spotbench.seeds import STRESS, block
 from spotbench.sim.config import other_engine
+from spotbench.train.fingerprint import environment_provenance
 
 EPISODES = {"flat": 12, "rough": 20}
 """Episodes per condition on each terrain (module docstring: from the pilot)."""
@@ -148,7 +149,8 @@ def normalized(value: float, nominal: float) -> float | None:
 
 
 def assemble(walker: Walker, jobs: Sequence[Job], results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One walker's result (written as RUN/eval/stress.json's entry) from its jobs' results."""
+    """One walker's result (written as RUN/eval/stress.json's entry) from its jobs' results, with the
+    commit and env fingerprint of the code that computed it."""
     first = jobs[0]
     nominal = next(r for r in results if r["family"] == NOMINAL)
     families: dict[str, Any] = {}
@@ -176,6 +178,7 @@ def assemble(walker: Walker, jobs: Sequence[Job], results: Sequence[dict[str, An
         "seeds": list(first.seeds),
         "nominal": nominal,
         "families": families,
+        **environment_provenance(job_config(next(j for j in jobs if j.level is None))),
     }
 
 

@@ -49,6 +49,8 @@ class RunData:
     provenance: Provenance = field(default_factory=Provenance)
     sim2sim: dict[str, Any] | None = None
     """The run's sim-to-sim result (RUN/eval/sim2sim.json, `spotbench sim2sim STUDY_DIR`), if made."""
+    sim2sim_provenance: Provenance = field(default_factory=Provenance)
+    """The code that computed that result (none recorded before spotbench recorded it)."""
 
 
 @dataclass
@@ -153,11 +155,12 @@ SIM2SIM_FILE = "sim2sim.json"
 SIM2SIM_KEYS = ("trained_in", "transferred_to", "seeds", "gap", "beats_open_loop", "survives")
 
 
-def _sim2sim(folder: Path) -> dict[str, Any] | None:
-    """The run's sim-to-sim result, None when it has none; a one-line error when it is malformed."""
+def _sim2sim(folder: Path) -> tuple[dict[str, Any] | None, Provenance]:
+    """The run's sim-to-sim result and the code that computed it, (None, empty) when it has none; a
+    one-line error when it is malformed."""
     path = folder / "eval" / SIM2SIM_FILE
     if not path.is_file():
-        return None
+        return None, Provenance()
     result = read_json(path, keys=SIM2SIM_KEYS, what="a run's sim-to-sim result")
     own, other = result["trained_in"], result["transferred_to"]
     try:
@@ -172,7 +175,7 @@ def _sim2sim(folder: Path) -> dict[str, Any] | None:
             raise TypeError("learned")
     except (KeyError, TypeError):
         raise UsageError(f"corrupt file {path}: not a sim-to-sim result of `spotbench sim2sim`") from None
-    return result
+    return result, provenance_of(result, path)
 
 
 def _provenance(folder: Path) -> Provenance:
@@ -184,7 +187,14 @@ def _provenance(folder: Path) -> Provenance:
     config = read_json(path, what="a run's config.json")
     if not isinstance(config, dict):
         raise UsageError(f"corrupt file {path}: expected a JSON object (a run's config.json)")
-    fingerprint, commit = config.get("fingerprint") or {}, config.get("commit") or {}
+    return provenance_of(config, path)
+
+
+def provenance_of(record: dict[str, Any], path: Path) -> Provenance:
+    """The commit and fingerprints a record read from `path` carries (a config.json, or an
+    evaluation result: stress.json, sim2sim.json); an empty Provenance for one made before spotbench
+    recorded them; a one-line error naming `path` when they are there but malformed."""
+    fingerprint, commit = record.get("fingerprint") or {}, record.get("commit") or {}
     if not isinstance(fingerprint, dict) or not isinstance(commit, dict):
         raise UsageError(f"corrupt file {path}: 'fingerprint' and 'commit' must be objects or null")
     values = (fingerprint.get("env"), fingerprint.get("trainer"), commit.get("sha"))
@@ -210,7 +220,7 @@ def load_study(study_dir: Path) -> StudyData:
                 if not curve:  # the trainer evaluates once more before it marks a run finished
                     raise UsageError(f"{run.curve} has no learning-curve point, yet its run is marked finished")
                 data.runs[(algo, scenario, seed)] = RunData(
-                    curve, _evals(run.path, scenario), _provenance(run.path), _sim2sim(run.path)
+                    curve, _evals(run.path, scenario), _provenance(run.path), *_sim2sim(run.path)
                 )
     data.sessions = sessions(study_dir)
     if not data.runs:

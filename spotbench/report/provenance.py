@@ -60,6 +60,29 @@ def different_code(data: StudyData, algos: Sequence[str], scenarios: Sequence[st
     return None
 
 
+def evaluation_code(what: str, provenances: dict[Key, Provenance], data: StudyData) -> str:
+    """One line on the code that computed a section's evaluation results (stress.json, sim2sim.json:
+    made after their runs, by whatever code was checked out then): their commits, and whether the
+    env fingerprint each records is the runs' own. One that is not measures another simulation."""
+    env = by_value(provenances, "env")
+    runs_env = shared_env_fingerprint(data)
+    other = {value: keys for value, keys in env.items() if value is not None and value != runs_env}
+    if all(p.commit is None and p.env is None for p in provenances.values()):
+        return f"{what}: made before evaluation results recorded their code."
+    line = f"{what} computed at {commits(provenances.values())}"
+    if other:
+        line += (
+            "; **with another env fingerprint than the runs'** ("
+            + "; ".join(f"`{value}`: {describe(keys)}" for value, keys in other.items())
+            + "): those measure another simulation"
+        )
+    elif any(value is not None for value in env):
+        line += f"; each recording one, with the runs' env fingerprint `{runs_env}`"
+    if None in env:
+        line += f"; {len(env[None])} made before evaluation results recorded their code"
+    return line + "."
+
+
 def shared_env_fingerprint(data: StudyData) -> str | None:
     """The env fingerprint the study's runs share, where they share one (None otherwise)."""
     env = by_value(_runs(data, data.spec.algos, data.scenarios), "env")

@@ -53,10 +53,10 @@ from spotbench.report.claims import (  # noqa: E402
     _judge,
     leave_one_out,
 )
-from spotbench.report.data import StudyData  # noqa: E402
+from spotbench.report.data import Provenance, StudyData, provenance_of  # noqa: E402
 from spotbench.report.figures import COLORS, _finite, _save  # noqa: E402
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability, table  # noqa: E402
-from spotbench.report.provenance import different_code  # noqa: E402
+from spotbench.report.provenance import different_code, evaluation_code  # noqa: E402
 from spotbench.report.stats import probability_of_improvement, probability_of_improvement_ci  # noqa: E402
 from spotbench.study.layout import open_loop_dir, run_dir  # noqa: E402
 
@@ -101,6 +101,8 @@ class StressData:
 
     runs: dict[Key, dict[str, Any]] = field(default_factory=dict)
     gaits: dict[str, dict[str, Any]] = field(default_factory=dict)
+    code: dict[Key, Provenance] = field(default_factory=dict)
+    """The code that computed each result; the gaits' under ('open-loop', scenario, 0)."""
 
     def families(self) -> list[str]:
         """The families some run was stressed in, in FAMILIES' order."""
@@ -144,10 +146,12 @@ def load_stress(data: StudyData) -> StressData:
         path = run_dir(data.path, algo, scenario, seed) / "eval" / RESULT_FILE
         if path.is_file():
             out.runs[(algo, scenario, seed)] = _checked(path, "policy")
+            out.code[(algo, scenario, seed)] = provenance_of(out.runs[(algo, scenario, seed)], path)
     for scenario in data.scenarios:
         path = open_loop_dir(data.path, scenario) / "eval" / RESULT_FILE
         if path.is_file():
             out.gaits[scenario] = _checked(path, "open_loop")
+            out.code[("open-loop", scenario, 0)] = provenance_of(out.gaits[scenario], path)
     return out
 
 
@@ -401,6 +405,8 @@ def robustness_section(data: StudyData, out: Path) -> list[str]:
         "return there over its own nominal return; its *robustness* in a family is the mean normalized return over "
         "the family's range (the area under its curve over the range): 1 when nothing is lost. Each value is the IQM "
         "over runs with its 95 % stratified-bootstrap CI (scenarios the strata).",
+        "",
+        evaluation_code("Stress results", stress.code, data),
         "",
     ]
     if dropped:

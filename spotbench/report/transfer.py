@@ -14,6 +14,7 @@ from spotbench.report.aggregate import Estimate, estimate
 from spotbench.report.data import StudyData
 from spotbench.report.markdown import fmt, fmt_estimate
 from spotbench.report.markdown import table as _table
+from spotbench.report.provenance import evaluation_code
 
 
 def _percent(value: float | None) -> float:
@@ -47,6 +48,12 @@ def transfer_section(data: StudyData, out: Path) -> list[str]:
         "CI). A policy *beats the gait* in an engine when its return there is above the open-loop gait's, paired on "
         f"the seeds, by more than twice the standard error of the difference; it *survives* the change of engine "
         f"when it beats the gait in {own} and still does in {other}.",
+        "",
+        evaluation_code(
+            "Sim-to-sim results",
+            {key: run.sim2sim_provenance for key, run in data.runs.items() if run.sim2sim is not None},
+            data,
+        ),
         "",
     ]
     rows, verdicts = [], []

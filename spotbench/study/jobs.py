@@ -209,12 +209,12 @@ def _record_open_loop(job: Job) -> None:
 
     from spotbench.envs.config import env_config_for
     from spotbench.fileio import write_json
-    from spotbench.train.fingerprint import open_loop_provenance
+    from spotbench.train.fingerprint import environment_provenance
 
     path = job.out_dir / "config.json"
     if path.is_file():
         return
     config = env_config_for(job.scenario, job.horizon, engine=job.engine)
     write_json(
-        path, {"algo": "open-loop", "scenario": job.scenario, "env": asdict(config), **open_loop_provenance(config)}
+        path, {"algo": "open-loop", "scenario": job.scenario, "env": asdict(config), **environment_provenance(config)}
     )

@@ -157,6 +157,8 @@ def provenance(algo: str, params: Any, config: EnvConfig) -> dict[str, Any]:
     }
 
 
-def open_loop_provenance(config: EnvConfig) -> dict[str, Any]:
-    """The same for the open-loop gait, which has no trainer."""
+def environment_provenance(config: EnvConfig) -> dict[str, Any]:
+    """The same without a trainer: for the open-loop gait's config.json, and for an evaluation
+    result (stress.json, sim2sim.json) computed after its run was trained, so that the report can
+    tell one computed by other code from the runs it evaluates."""
     return {"commit": source_commit(), "fingerprint": {"env": env_fingerprint(config), "trainer": None}}
