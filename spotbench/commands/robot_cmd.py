@@ -1,4 +1,4 @@
-"""`spotbench export`, `spotbench deploy-check` and `spotbench robot run|replay|sim`: the robot
+"""`spotbench export`, `spotbench deploy-check` and `spotbench robot run|level|replay|sim`: the robot
 side's commands. Registration only; the work (which loads torch, Stable-Baselines3 and PyBullet,
 or smbus2 on the robot) is imported when a command runs, so that `spotbench --help` stays light."""
 
@@ -72,7 +72,7 @@ def _deploy_check(args: argparse.Namespace) -> int:
     return 0 if r["agree"] else 1
 
 
-# --- on the robot: robot run / replay / sim ---------------------------------------------------
+# --- on the robot: robot run / level / replay / sim -------------------------------------------
 def _i2c_address(text: str) -> int:
     from spotbench.deploy.i2c import address
 
@@ -92,13 +92,18 @@ def _bus_number(text: str) -> int:
     return value
 
 
-def _mount_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--mount",
-        default="x,y,z",
-        help="the body axes the IMU chip's X, Y, Z arrows point along (x forward, y left, z up), e.g. x,-y,-z "
-        "for a chip mounted upside down (docs/robot.md)",
-    )
+MOUNT_HELP = (
+    "the body axes the IMU chip's X, Y, Z arrows point along (x forward, y left, z up), e.g. x,-y,-z "
+    "for a chip mounted upside down (docs/robot.md)"
+)
+
+
+def _mount_option(p: argparse.ArgumentParser, recorded: bool = False) -> None:
+    """--mount (default x,y,z; for robot run, the one imu.json records if the export has one) and --max-tilt."""
+    if recorded:
+        p.add_argument("--mount", help=MOUNT_HELP + "; default: the one EXPORT_DIR/imu.json records, else x,y,z")
+    else:
+        p.add_argument("--mount", default="x,y,z", help=MOUNT_HELP)
     p.add_argument(
         "--max-tilt",
         type=positive_float,
@@ -124,8 +129,20 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--log", type=Path, metavar="PATH", help="write every step to this .npz file")
     run.add_argument("--dry-run", action="store_true", help="read and print the sensors; drive no servo")
     run.add_argument("--feet", metavar="GPIO,GPIO,GPIO,GPIO", help="BCM GPIO lines of the FL, FR, BL, BR foot switches")
-    _mount_option(run)
+    _mount_option(run, recorded=True)
     run.set_defaults(func=_robot_run)
+
+    level = verbs.add_parser(
+        "level",
+        help="with the robot at rest and its body level: measure the IMU's tilt (accelerometer offset, a chip "
+        "mounted off) and write EXPORT_DIR/imu.json, which robot run then corrects by; drives no servo",
+    )
+    level.add_argument("export_dir", type=Path, help="the export directory robot run runs (imu.json goes there)")
+    level.add_argument("--bus", type=_bus_number, default=1, help="I2C bus number (/dev/i2c-N)")
+    level.add_argument("--imu-address", type=_i2c_address, default=0x68, help="IMU address (0x69 with AD0 high)")
+    level.add_argument("--mount", default="x,y,z", help=MOUNT_HELP + "; recorded in imu.json for robot run")
+    level.add_argument("--seconds", type=positive_float, help="averaging time at rest, at least 0.5 s (default: 2 s)")
+    level.set_defaults(func=_robot_level)
 
     replay = verbs.add_parser(
         "replay", help="check that the export reproduces a run's logged actions from its logged observations"
@@ -159,17 +176,19 @@ def _robot_run(args: argparse.Namespace) -> int:
     from spotbench.deploy.controller import Controller
     from spotbench.deploy.feet import GpioFeet, parse_lines
     from spotbench.deploy.i2c import open_bus
-    from spotbench.deploy.mounting import parse_mount
+    from spotbench.deploy.level import resolve_mount
     from spotbench.deploy.steplog import StepLog
 
     controller = Controller.load(args.export_dir)
+    mount, level = resolve_mount(args.export_dir, args.mount)  # imu.json checked before any hardware is touched
     options = runtime.RunOptions(
         max_tilt=runtime.termination_tilt(controller, args.max_tilt, args.export_dir),
         seconds=args.seconds,
         pca_address=args.pca_address,
         imu_address=args.imu_address,
         bus_number=args.bus,
-        mount=parse_mount(args.mount),
+        mount=mount,
+        level=None if level is None else level.rotation,
     )
     feet_lines = parse_lines(args.feet) if args.feet else None
     if not args.dry_run:
@@ -184,6 +203,23 @@ def _robot_run(args: argparse.Namespace) -> int:
     result = runtime.run(bus, controller, options, MonotonicClock(), feet, log)
     print(result.summary())
     return 1 if result.fell else 0
+
+
+def _robot_level(args: argparse.Namespace) -> int:
+    from spotbench.deploy import level
+    from spotbench.deploy.clock import MonotonicClock
+    from spotbench.deploy.i2c import open_bus
+    from spotbench.deploy.mounting import parse_mount
+
+    seconds = level.check_seconds(level.LEVEL_SECONDS if args.seconds is None else args.seconds)
+    level.check_export_dir(args.export_dir)
+    parse_mount(args.mount)  # a bad --mount before the bus is opened
+    bus = open_bus(args.bus)
+    measured, path = level.calibrate(
+        bus, MonotonicClock(), args.export_dir, args.mount, seconds, args.imu_address, args.bus
+    )
+    print(measured.summary(path))
+    return 0
 
 
 def _robot_replay(args: argparse.Namespace) -> int:

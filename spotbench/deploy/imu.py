@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from spotbench.deploy.attitude import TiltFilter
-from spotbench.deploy.clock import Clock
-from spotbench.deploy.i2c import HardwareError
+from spotbench.deploy.clock import Clock, sleep_for
+from spotbench.deploy.i2c import HardwareError, I2CBus
 from spotbench.deploy.mpu6050 import Mpu6050
 
 CALIBRATION_SAMPLES = 100
@@ -47,16 +47,27 @@ class BodyImu:
         self.filter = TiltFilter(dt)
         self.gyro_bias = np.zeros(3)
 
+    @classmethod
+    def start(
+        cls, bus: I2CBus, mount: np.ndarray, clock: Clock, dt: float, address: int, bus_number: int | None = None
+    ) -> BodyImu:
+        """Find and configure the chip at `address` (Mpu6050.start, its waits on `clock`), the one
+        way `robot run`, its dry run and `robot level` all start the IMU."""
+        chip = Mpu6050(bus, address, bus_number, sleep=lambda s: sleep_for(clock, s))
+        chip.start()
+        return cls(chip, mount, dt)
+
     def _body(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sample = self.chip.read()
         return sample.raw, self.mount @ sample.gyro, self.mount @ sample.accel
 
-    def calibrate(self, clock: Clock) -> tuple[float, float]:
-        """Measure the gyro's offset with the robot at rest and start the filter from the mean
-        specific force; returns roll and pitch at rest. A robot that moved is refused."""
+    def at_rest(self, clock: Clock, samples: int, during: str, advice: str) -> tuple[np.ndarray, np.ndarray]:
+        """`samples` body-frame readings CALIBRATION_INTERVAL_S apart: (samples, 3) rates and
+        specific forces. A gyro axis spreading more than MAX_REST_SPREAD means the robot moved
+        `during` the measurement, which is refused (one line ending in `advice`)."""
         gyros, accels = [], []
         start = clock.now()
-        for i in range(CALIBRATION_SAMPLES):
+        for i in range(samples):
             clock.sleep_until(start + i * CALIBRATION_INTERVAL_S)
             _, gyro, accel = self._body()
             gyros.append(gyro)
@@ -64,9 +75,15 @@ class BodyImu:
         spread = float(np.std(gyros, axis=0).max())
         if spread > MAX_REST_SPREAD:
             raise HardwareError(
-                f"the robot moved during the gyro calibration (rates spread {spread:.3f} rad/s, more than "
-                f"{MAX_REST_SPREAD}): start it lying still"
+                f"the robot moved during {during} (rates spread {spread:.3f} rad/s, more than "
+                f"{MAX_REST_SPREAD}): {advice}"
             )
+        return np.array(gyros), np.array(accels)
+
+    def calibrate(self, clock: Clock) -> tuple[float, float]:
+        """Measure the gyro's offset with the robot at rest and start the filter from the mean
+        specific force; returns roll and pitch at rest. A robot that moved is refused."""
+        gyros, accels = self.at_rest(clock, CALIBRATION_SAMPLES, "the gyro calibration", "start it lying still")
         self.gyro_bias = np.mean(gyros, axis=0)
         return self.filter.reset(np.mean(accels, axis=0))
 

@@ -1,13 +1,14 @@
 """`spotbench robot run`: the whole job on the robot, after the I2C bus is open.
 
-In order: find the PCA9685 (a read, no output changes) and the IMU (WHO_AM_I, configuration);
-calibrate the gyro with the robot lying still, and refuse to go on if it does not lie level
-(a wrong --mount reads as a tilted robot); start the PCA9685; stand up (a blend from the rest
-pose to the policy's stand pose over STAND_SECONDS); run the policy at the export's control
-period; sit down (a blend back to the rest pose over SIT_SECONDS); release every servo
-(PCA9685 full-off: the servos stop holding). Every tick runs on the fixed-rate schedule
-(spotbench.deploy.schedule) and reads the IMU, so the attitude filter and the tilt check run from
-the first stand-up step.
+In order: find the PCA9685 (a read, no output changes) and the IMU (WHO_AM_I, configuration;
+its readings turned into the body frame by --mount and, when the export holds one, the level
+rotation `robot level` measured, spotbench.deploy.level); calibrate the gyro with the robot
+lying still, and refuse to go on if it does not lie level (a wrong --mount reads as a tilted
+robot); start the PCA9685; stand up (a blend from the rest pose to the policy's stand pose over
+STAND_SECONDS); run the policy at the export's control period; sit down (a blend back to the rest
+pose over SIT_SECONDS); release every servo (PCA9685 full-off: the servos stop holding). Every
+tick runs on the fixed-rate schedule (spotbench.deploy.schedule) and reads the IMU, so the
+attitude filter and the tilt check run from the first stand-up step.
 
 What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C) or
 SIGTERM; roll or pitch beyond the tilt at which the training ended an episode as a fall (the
@@ -40,8 +41,8 @@ from spotbench.deploy.controller import Controller
 from spotbench.deploy.feet import Feet
 from spotbench.deploy.i2c import HardwareError, I2CBus
 from spotbench.deploy.imu import BodyImu, ImuReading
+from spotbench.deploy.level import LEVEL_FILE, rotation_angle
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
-from spotbench.deploy.mpu6050 import Mpu6050
 from spotbench.deploy.pca9685 import DEFAULT_ADDRESS as PCA_ADDRESS
 from spotbench.deploy.pca9685 import Pca9685
 from spotbench.deploy.schedule import Schedule, Tick
@@ -98,6 +99,9 @@ class RunOptions:
     bus_number: int | None = None
     """For the messages only (the bus is passed open)."""
     mount: np.ndarray = field(default_factory=lambda: np.eye(3))
+    level: np.ndarray | None = None
+    """The level rotation of `robot level` (spotbench.deploy.level), applied after `mount`: the
+    chip's readings reach the body frame through level @ mount. None: no level calibration."""
     stand_seconds: float = poses.STAND_SECONDS
     sit_seconds: float = poses.SIT_SECONDS
 
@@ -158,9 +162,20 @@ def _describe_signal(name: str) -> str:
 
 
 def _start_imu(bus: I2CBus, options: RunOptions, clock: Clock, dt: float) -> BodyImu:
-    chip = Mpu6050(bus, options.imu_address, options.bus_number, sleep=lambda s: sleep_for(clock, s))
-    chip.start()
-    return BodyImu(chip, options.mount, dt)
+    mount = options.mount if options.level is None else options.level @ options.mount
+    return BodyImu.start(bus, mount, clock, dt, options.imu_address, options.bus_number)
+
+
+def _level_meta(options: RunOptions) -> dict[str, Any]:
+    """The step log's record of the mounting: --mount's rotation and the level rotation on top
+    (the identity without a level calibration)."""
+    return {"mount": options.mount, "level": np.eye(3) if options.level is None else options.level}
+
+
+def _level_text(options: RunOptions) -> str:
+    if options.level is None:
+        return f"no level calibration (no {LEVEL_FILE}: spotbench robot level writes one)"
+    return f"level calibration {LEVEL_FILE} applied (corrects a {rotation_angle(options.level):.3f} rad tilt)"
 
 
 def _check_level(roll: float, pitch: float, max_tilt: float) -> None:
@@ -262,7 +277,7 @@ def run(
         try:
             _check_level(*imu.calibrate(clock), options.max_tilt)
             result.log.meta.update(
-                control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, mount=options.mount, chip=result.chip
+                control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, chip=result.chip, **_level_meta(options)
             )
             result.released = True  # from here on the servos are driven, and released at the end
             pca.start(sleep=lambda s: sleep_for(clock, s))
@@ -337,9 +352,10 @@ def dry_run(
             bias = ", ".join(f"{b:+.4f}" for b in imu.gyro_bias)
             report(
                 f"{result.chip} at 0x{options.imu_address:02x}; gyro offset ({bias}) rad/s; at rest roll "
-                f"{roll:+.3f} pitch {pitch:+.3f} rad; PCA9685 found at 0x{options.pca_address:02x} (not driven)"
+                f"{roll:+.3f} pitch {pitch:+.3f} rad; PCA9685 found at 0x{options.pca_address:02x} (not driven); "
+                + _level_text(options)
             )
-            result.log.meta.update(control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, mount=options.mount)
+            result.log.meta.update(control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, **_level_meta(options))
             schedule = Schedule(clock, controller.control_dt)
             limit = None if options.seconds is None else int(round(options.seconds / controller.control_dt))
             while not signals.received and (limit is None or result.steps < limit):

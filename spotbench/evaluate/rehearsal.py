@@ -20,6 +20,12 @@ emulated I2C hardware: `spotbench robot sim`, and the tests of the robot side en
 - SimClock is the loop's clock: sleeping steps the physics; time passes by the physics step and
   the bus transfers, never by the wall clock (except with `real_time`, for PyBullet's window).
 
+`rehearse` runs `robot run` (or, with `dry_run`, its dry run), optionally with a level rotation
+(`level`, what `robot run` applies from an export's imu.json); `rehearse_level` runs `robot level`
+(spotbench.deploy.level.calibrate, unchanged) on the simulated robot resting in the rest pose on
+the ground. A chip glued a few degrees off is `chip_mount=rotation_matrix(...) @ mount`: the
+emulated chip then sits turned by that small rotation from where the mount says.
+
 Commands act on the servos from the start of the tick whose writes sent them: the bus time is in
 the loop's timing, not in the servos' delay. After the release the simulated servos keep their
 last target (the simulator has no limp servo); the rehearsal ends there.
@@ -30,19 +36,23 @@ from __future__ import annotations
 import errno
 import math
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from spotbench.deploy import level as imu_level
 from spotbench.deploy import mpu6050 as mpu
 from spotbench.deploy import pca9685 as pca
 from spotbench.deploy import poses
 from spotbench.deploy.calibration import Calibration
 from spotbench.deploy.controller import Controller
 from spotbench.deploy.imu import CALIBRATION_SAMPLES
+from spotbench.deploy.mounting import DEFAULT_MOUNT, parse_mount
 from spotbench.deploy.runtime import RunOptions, RunResult, run, termination_tilt
+from spotbench.deploy.runtime import dry_run as run_dry
 from spotbench.deploy.steplog import WALK, StepLog
 from spotbench.envs.spot_env import SpotMicroEnv, has_fallen
 from spotbench.evaluate.watch import check_display, from_controller
@@ -58,6 +68,9 @@ TIP_OVER_RAD = 1.2
 """How far `robot sim --tip-over-at` rolls the body: past the 0.7 rad fall limit, onto its side."""
 SPAWN_CLEARANCE = 0.003
 """m between the feet and the ground at the spawn, as SpotMicroEnv.reset leaves."""
+LEVEL_SETTLE_S = 0.5
+"""s `rehearse_level` waits after the spawn, for the 3 mm drop onto the feet to die out, as one
+sets a robot down before starting `robot level`."""
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:
@@ -68,6 +81,18 @@ def rotation_vector(rotation: np.ndarray) -> np.ndarray:
     if angle < 1e-9:
         return 0.5 * skew
     return skew * (angle / (2.0 * math.sin(angle)))
+
+
+def rotation_matrix(vector: Sequence[float] | np.ndarray) -> np.ndarray:
+    """The rotation matrix of axis times angle (rad): Rodrigues' formula, e.g. a chip's small
+    misalignment for `chip_mount`."""
+    v = np.asarray(vector, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * skew + (1.0 - math.cos(angle)) * skew @ skew
 
 
 class Device:
@@ -324,6 +349,61 @@ class Rehearsal:
     """(steps, 2) filtered minus true roll and pitch at every tick, wrapped to [-pi, pi)."""
     pca: EmulatedPca9685
     robot: SimulatedRobot
+    lines: list[str] = field(default_factory=list)
+    """What a dry run printed."""
+
+
+@dataclass
+class _Rig:
+    """The simulated robot on its emulated bus, as one rehearsal uses it."""
+
+    env: SpotMicroEnv
+    robot: SimulatedRobot
+    clock: SimClock
+    pca: EmulatedPca9685
+    bus: EmulatedBus
+    contact_sensing: bool
+
+
+@contextmanager
+def _rig(
+    controller: Controller,
+    seed: int,
+    seconds: float | None,
+    start: str,
+    terrain: str,
+    randomize: bool,
+    gui: bool,
+    chip_mount: np.ndarray,
+    who_am_i: int,
+    bus_hz: float,
+    tip_over: tuple[float, float] | None,
+    clock_type: type[SimClock],
+) -> Iterator[_Rig]:
+    """The episode `seed` of the policy's environment, the robot spawned as `start` says, behind
+    an emulated PCA9685 and MPU-6050 (that one sitting as `chip_mount`); closed on the way out."""
+    if start not in ("rest", "stand"):
+        raise ValueError(f"start must be 'rest' or 'stand', got {start!r}")
+    if gui:
+        check_display()
+    config = from_controller(controller).env_config(terrain, randomize, seconds)
+    env = SpotMicroEnv(config=config, render_mode="human" if gui else None)
+    try:
+        env.reset(seed=seed)
+        if start == "rest":
+            ground = max(env.world.terrain.height_at(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet()))
+            height = ground + poses.REST_FOOT_HEIGHT + spec.FOOT_RADIUS + SPAWN_CLEARANCE
+            env.world.reset_robot(np.array([0.0, 0.0, height]), np.array([0.0, 0.0, 0.0, 1.0]), poses.rest_pose())
+        robot = SimulatedRobot(env, controller.calibration, np.random.default_rng([seed, 1]))
+        robot.tip_over, robot.real_time = tip_over, gui
+        clock = clock_type(robot)
+        chip = EmulatedPca9685()
+        robot.pca = chip
+        imu = EmulatedMpu6050(robot, chip_mount, who_am_i)
+        bus = EmulatedBus({pca.DEFAULT_ADDRESS: chip, mpu.DEFAULT_ADDRESS: imu}, clock, bus_hz)
+        yield _Rig(env, robot, clock, chip, bus, config.contact_sensing)
+    finally:
+        env.close()
 
 
 def rehearse(
@@ -342,44 +422,101 @@ def rehearse(
     tip_over: tuple[float, float] | None = None,
     max_tilt: float | None = None,
     clock_type: type[SimClock] = SimClock,
+    level: np.ndarray | None = None,
+    dry_run: bool = False,
+    settle: float = 0.0,
 ) -> Rehearsal:
     """One run of `robot run` on the simulated robot. `start` "rest": spawned crouched in the
     rest pose, it stands up; "stand": spawned standing as every training episode starts (the
     stand-up skipped), so that it walks the episode `deploy-check` runs on the same seed.
     `chip_mount` is how the emulated chip sits (default: as `mount` tells the loop);
-    `tip_over` (time s, roll rad) tips the body over during the run."""
-    if start not in ("rest", "stand"):
-        raise ValueError(f"start must be 'rest' or 'stand', got {start!r}")
-    if gui:
-        check_display()
+    `tip_over` (time s, roll rad) tips the body over during the run; `level` is the level
+    rotation the loop applies after `mount` (RunOptions.level: an imu.json's); `dry_run` runs
+    `robot run --dry-run` instead, for `seconds`, its printed lines in Rehearsal.lines; `settle`
+    s pass after the spawn before the command starts (the robot set down, then started)."""
     mount = np.eye(3) if mount is None else mount
-    config = from_controller(controller).env_config(terrain, randomize, seconds)
-    env = SpotMicroEnv(config=config, render_mode="human" if gui else None)
-    try:
-        env.reset(seed=seed)
-        if start == "rest":
-            ground = max(env.world.terrain.height_at(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet()))
-            height = ground + poses.REST_FOOT_HEIGHT + spec.FOOT_RADIUS + SPAWN_CLEARANCE
-            env.world.reset_robot(np.array([0.0, 0.0, height]), np.array([0.0, 0.0, 0.0, 1.0]), poses.rest_pose())
-        robot = SimulatedRobot(env, controller.calibration, np.random.default_rng([seed, 1]))
-        robot.tip_over, robot.real_time = tip_over, gui
-        clock = clock_type(robot)
-        chip = EmulatedPca9685()
-        robot.pca = chip
-        imu = EmulatedMpu6050(robot, mount if chip_mount is None else chip_mount, who_am_i)
-        bus = EmulatedBus({pca.DEFAULT_ADDRESS: chip, mpu.DEFAULT_ADDRESS: imu}, clock, bus_hz)
+    with _rig(
+        controller,
+        seed,
+        seconds,
+        start,
+        terrain,
+        randomize,
+        gui,
+        mount if chip_mount is None else chip_mount,
+        who_am_i,
+        bus_hz,
+        tip_over,
+        clock_type,
+    ) as rig:
         options = RunOptions(
             max_tilt=termination_tilt(controller, max_tilt),
             seconds=seconds,
             mount=mount,
+            level=level,
             stand_seconds=poses.STAND_SECONDS if start == "rest" else 0.0,
         )
-        feet = SimulatedFeet(robot) if config.contact_sensing else None
+        feet = SimulatedFeet(rig.robot) if rig.contact_sensing else None
         log = StepLog(log_path)
-        result = run(bus, controller, options, clock, feet, log)
-        return _outcome(result, log, chip, robot)
-    finally:
-        env.close()
+        lines: list[str] = []
+        if settle > 0.0:
+            rig.clock.sleep_until(settle)
+        if dry_run:
+            result = run_dry(rig.bus, controller, options, rig.clock, lines.append, feet, log)
+        else:
+            result = run(rig.bus, controller, options, rig.clock, feet, log)
+        outcome = _outcome(result, log, rig.pca, rig.robot)
+        outcome.lines = lines
+        return outcome
+
+
+@dataclass
+class LevelRehearsal:
+    level: imu_level.Level
+    path: Path
+    """The imu.json written."""
+    truth: np.ndarray
+    """(2,) the simulator's mean roll and pitch over the calibration's readings: the body's own
+    tilt, which the calibration takes for level."""
+    robot: SimulatedRobot
+
+
+def rehearse_level(
+    controller: Controller,
+    export_dir: Path,
+    seed: int = 0,
+    seconds: float = imu_level.LEVEL_SECONDS,
+    mount: str = DEFAULT_MOUNT,
+    chip_mount: np.ndarray | None = None,
+    terrain: str = "flat",
+    randomize: bool = True,
+    tip_over: tuple[float, float] | None = None,
+    settle: float = LEVEL_SETTLE_S,
+) -> LevelRehearsal:
+    """`robot level EXPORT_DIR --mount MOUNT` on the simulated robot: spawned in the rest pose
+    (the servos holding it), left `settle` s to come to rest on the ground, then calibrated
+    through the emulated MPU-6050 sitting as `chip_mount` (default: as `mount` says), noise and
+    the episode's biases included. Writes `export_dir`/imu.json as the command does; a refusal
+    raises as the command does and writes nothing."""
+    with _rig(
+        controller,
+        seed,
+        None,
+        "rest",
+        terrain,
+        randomize,
+        False,
+        parse_mount(mount) if chip_mount is None else chip_mount,
+        0x68,
+        DEFAULT_BUS_HZ,
+        tip_over,
+        SimClock,
+    ) as rig:
+        rig.clock.sleep_until(settle)
+        first = len(rig.robot.truth)
+        level, path = imu_level.calibrate(rig.bus, rig.clock, export_dir, mount, seconds)
+        truth = np.array(rig.robot.truth[first:])[:, 1:3].mean(axis=0)
+        return LevelRehearsal(level, path, truth, rig.robot)
 
 
 def _outcome(result: RunResult, log: StepLog, chip: EmulatedPca9685, robot: SimulatedRobot) -> Rehearsal:
