@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from spotbench.cli import main
 from spotbench.commands.deploy_check import deploy_check
 from spotbench.deploy import Calibration, Controller, ExportError, ServoCalibration, pca9685
-from spotbench.deploy.bundle import ARRAYS_FILE, CALIBRATION_FILE, SPEC_FILE, sha256
+from spotbench.deploy.bundle import ARRAYS_FILE, CALIBRATION_FILE, LEVEL_FILE, SPEC_FILE, sha256
 from spotbench.deploy.calibration import DS3218_US_PER_RAD, JOINT_NAMES
 from spotbench.deploy.controller import gait_config
 from spotbench.envs.config import env_config_for
@@ -332,6 +332,15 @@ def test_export_and_deploy_check_end_to_end(runs, tmp_path, capsys):
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("spotbench: error:"), (args, lines)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and not (tmp_path / "x").exists()
+    # a new policy replacing the export keeps the robot's own calibration (servos.json, imu.json)
+    (out / CALIBRATION_FILE).write_text(before[CALIBRATION_FILE].decode().replace("1500", "1510"))
+    (out / LEVEL_FILE).write_text('{"robot": "its level calibration"}')
+    robot = {name: (out / name).read_bytes() for name in (CALIBRATION_FILE, LEVEL_FILE)}
+    capsys.readouterr()
+    assert main(["export", str(runs["sac"]), "--out", str(out), "--force"]) == 0
+    assert "servos.json and imu.json kept from the export it replaced" in capsys.readouterr().out
+    assert {name: (out / name).read_bytes() for name in robot} == robot and b"1510" in robot[CALIBRATION_FILE]
+    assert (out / SPEC_FILE).is_file() and (out / ARRAYS_FILE).is_file()
 
 
 def test_the_controller_makes_the_last_action_observation_itself(tmp_path):

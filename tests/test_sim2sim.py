@@ -110,7 +110,7 @@ def test_a_studys_runs_get_their_sim2sim_results_once_and_the_report_their_trans
     assert path.read_bytes() == before
     text = write_report(study).read_text()
     assert "## Transfer to another engine (sim-to-sim)" in text and "| ARS | flat-contact | 1 |" in text
-    assert "Sim-to-sim results computed at" in text and f"with the runs' env fingerprint `{trained}`" in text
+    assert "Sim-to-sim results computed at" in text and f"have the runs' env fingerprint `{trained}`" in text
 
     assert main(["sim2sim", str(study), "--json", str(tmp_path / "x.json")]) == 2
     assert "give one run's directory instead" in capsys.readouterr().err

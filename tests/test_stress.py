@@ -87,7 +87,7 @@ def test_a_study_is_stressed_once_and_its_results_feed_the_robustness_section(on
     assert (
         "## Robustness beyond training (stress suite)" in lines and (tmp_path / "fig_robustness_friction.png").is_file()
     )
-    assert any(f"with the runs' env fingerprint `{trained}`" in line for line in lines)
+    assert any(f"have the runs' env fingerprint `{trained}`" in line for line in lines)
     # a result computed by another simulation is named as such, not pooled silently
     written = json.loads((kept / "eval" / "stress.json").read_text())
     written["policy"]["fingerprint"]["env"] = "0123456789abcdef"
@@ -182,6 +182,17 @@ def test_robustness_is_judged_from_curves_with_intervals_and_leave_one_out(tmp_p
     note = "(judged on flat-contact; rough-no-contact: stress results of fewer than 3 runs of each algorithm yet)"
     assert all(r.claim.endswith(note) for r in partial.values())
     assert partial["SAC is the most robust to sensing noise"].verdict == "supported"  # on flat-contact's full cells
+
+    # one result computed in another simulation than the runs': named, and no verdict from it
+    stress.code[("sac", "flat-contact", 2)] = Provenance("another-env", None, "d" * 40)
+    foreign = {r.claim.split(" (")[0]: r for r in robustness_claims(data, stress)}
+    reason = "no verdict: not one code (stress results of SAC flat-contact seed 2 computed with another env fingerprint"
+    assert all(r.verdict.startswith(reason) for r in foreign.values()), foreign
+    stress.code.clear()
+    stress.code[("sac", "flat-contact", 2)] = Provenance("env", None, "d" * 40)  # the runs' own: judged
+    assert {r.claim.split(" (")[0]: r.verdict for r in robustness_claims(data, stress)} == {
+        k: r.verdict for k, r in partial.items()
+    }
 
 
 def test_a_study_without_stress_results_has_no_section(tmp_path):

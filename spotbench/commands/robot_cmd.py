@@ -33,13 +33,16 @@ def register_deploy_check(sub: argparse._SubParsersAction) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from spotbench.deploy.bundle import kept_on_replace
     from spotbench.train.export import export_run
 
+    kept = kept_on_replace(args.out) if args.force else []
     out = export_run(args.run_dir, args.out, force=args.force)
-    print(
-        f"exported {args.run_dir} -> {out}: controller.json, arrays.npz, servos.json "
-        "(DS3218 default: calibrate it for your robot, see docs/robot.md)"
-    )
+    if kept:
+        calibration = f"{' and '.join(kept)} kept from the export it replaced (the robot's calibration)"
+    else:
+        calibration = "servos.json (DS3218 default: calibrate it for your robot, see docs/robot.md)"
+    print(f"exported {args.run_dir} -> {out}: controller.json, arrays.npz, {calibration}")
     return 0
 
 

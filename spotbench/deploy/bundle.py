@@ -31,6 +31,11 @@ FORMAT_VERSION = 1
 SPEC_FILE = "controller.json"
 ARRAYS_FILE = "arrays.npz"
 CALIBRATION_FILE = "servos.json"
+LEVEL_FILE = "imu.json"
+"""The IMU's level calibration, written by `spotbench robot level` (spotbench.deploy.level)."""
+ROBOT_FILES = (CALIBRATION_FILE, LEVEL_FILE)
+"""The files in an export that describe the robot, not the policy: replacing an export (export
+--force) keeps them, so that a new policy runs on the calibration the robot already has."""
 
 
 class ExportError(UsageError):
@@ -45,7 +50,9 @@ def write_export(
     out: Path, spec: dict[str, Any], arrays: dict[str, np.ndarray], calibration: dict[str, Any], force: bool = False
 ) -> Path:
     """Write an export directory in full under a temporary name, then rename it into place, so
-    that `out` is either absent, the old export, or the complete new one."""
+    that `out` is either absent, the old export, or the complete new one. An export it replaces
+    passes on its ROBOT_FILES (the servo and IMU calibration), `calibration` being only the
+    template for a robot not calibrated yet."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out} is a file, not a directory to export into")
@@ -67,12 +74,19 @@ def write_export(
     }
     (tmp / SPEC_FILE).write_text(json.dumps(spec, indent=2) + "\n")
     (tmp / CALIBRATION_FILE).write_text(json.dumps(calibration, indent=2) + "\n")
+    for name in kept_on_replace(out):
+        shutil.copyfile(out / name, tmp / name)
     old = out.with_name(f".{out.name}.{os.getpid()}.old")
     if out.exists():
         out.rename(old)
     tmp.rename(out)
     shutil.rmtree(old, ignore_errors=True)
     return out
+
+
+def kept_on_replace(out: Path) -> list[str]:
+    """The ROBOT_FILES an existing export at `out` holds, which replacing it keeps."""
+    return [name for name in ROBOT_FILES if (Path(out) / name).is_file()]
 
 
 def read_json(path: Path) -> Any:

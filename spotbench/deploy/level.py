@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from spotbench.deploy.attitude import roll_pitch_of_up
-from spotbench.deploy.bundle import SPEC_FILE, ExportError
+from spotbench.deploy.bundle import LEVEL_FILE, SPEC_FILE, ExportError
 from spotbench.deploy.clock import Clock
 from spotbench.deploy.i2c import HardwareError, I2CBus
 from spotbench.deploy.imu import CALIBRATION_INTERVAL_S, BodyImu
@@ -45,7 +45,6 @@ from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
 from spotbench.robot.spec import GRAVITY
 
-LEVEL_FILE = "imu.json"
 FORMAT = "spotbench-imu-level"
 FORMAT_VERSION = 1
 LEVEL_SECONDS = 2.0
@@ -54,9 +53,10 @@ over sqrt(200) (the simulator's 0.05 m/s^2 gives 0.0004 rad)."""
 MIN_LEVEL_SECONDS = 0.5
 """Fewer than 50 readings: the mean's noise would approach the 0.001 rad the default reaches."""
 MAX_LEVEL_TILT = 0.15
-"""rad: the most a level calibration corrects. An x/y zero-g offset of the size the simulator
-draws from the datasheet's tolerance (spotbench.sim.sensors: +-60 mg, 0.06 rad) plus a board glued
-3-4 degrees off (0.05-0.07 rad) stay below it; a wrong --mount (90 degrees or more) is far above it."""
+"""rad: the most a level calibration corrects. A typical x/y zero-g offset (the simulator draws
+0.1 m/s^2 RMS per axis, spotbench.sim.sensors: 0.01 rad; the datasheet's worst case is several
+times that) plus a board glued 3-4 degrees off (0.05-0.07 rad) stay below it; a wrong --mount (90
+degrees or more) is far above it."""
 MAX_REST_ACCEL_SPREAD = 0.2
 """m/s^2: an accelerometer axis spreading (standard deviation) more than this was not at rest.
 A still MPU-6050 at its ~20 Hz low-pass spreads ~0.02 m/s^2, the simulator 0.05; a mean
@@ -224,9 +224,13 @@ def calibrate(
 
 def _number(data: dict[str, Any], key: str, path: Path) -> float:
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    try:
+        number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+    except OverflowError:  # an integer too large for a float
+        number = math.nan
+    if not math.isfinite(number):
         raise ExportError(f"{path}: {key!r} is {value!r}, expected a number; re-run spotbench robot level")
-    return float(value)
+    return number
 
 
 def read_level(export_dir: Path) -> Level | None:

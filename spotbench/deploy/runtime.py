@@ -35,13 +35,13 @@ from typing import Any
 import numpy as np
 
 from spotbench.deploy import poses
-from spotbench.deploy.bundle import SPEC_FILE, ExportError, read_json
+from spotbench.deploy.bundle import LEVEL_FILE, SPEC_FILE, ExportError, read_json
 from spotbench.deploy.clock import Clock, sleep_for
 from spotbench.deploy.controller import Controller
 from spotbench.deploy.feet import Feet
 from spotbench.deploy.i2c import HardwareError, I2CBus
 from spotbench.deploy.imu import BodyImu, ImuReading
-from spotbench.deploy.level import LEVEL_FILE, rotation_angle
+from spotbench.deploy.level import rotation_angle
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
 from spotbench.deploy.pca9685 import DEFAULT_ADDRESS as PCA_ADDRESS
 from spotbench.deploy.pca9685 import Pca9685

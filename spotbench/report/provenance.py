@@ -66,21 +66,33 @@ def evaluation_code(what: str, provenances: dict[Key, Provenance], data: StudyDa
     env fingerprint each records is the runs' own. One that is not measures another simulation."""
     env = by_value(provenances, "env")
     runs_env = shared_env_fingerprint(data)
-    other = {value: keys for value, keys in env.items() if value is not None and value != runs_env}
     if all(p.commit is None and p.env is None for p in provenances.values()):
         return f"{what}: made before evaluation results recorded their code."
     line = f"{what} computed at {commits(provenances.values())}"
-    if other:
+    other = foreign_evaluations(provenances, data)
+    if runs_env is None:
+        line += "; the runs share no env fingerprint to compare theirs with"
+    elif other:
         line += (
             "; **with another env fingerprint than the runs'** ("
-            + "; ".join(f"`{value}`: {describe(keys)}" for value, keys in other.items())
-            + "): those measure another simulation"
+            + "; ".join(f"`{value}`: {describe(keys)}" for value, keys in by_value(other, "env").items())
+            + "): those measure another simulation, and the section's claims get no verdict"
         )
     elif any(value is not None for value in env):
-        line += f"; each recording one, with the runs' env fingerprint `{runs_env}`"
+        line += f"; those that record one have the runs' env fingerprint `{runs_env}`"
     if None in env:
         line += f"; {len(env[None])} made before evaluation results recorded their code"
     return line + "."
+
+
+def foreign_evaluations(provenances: dict[Key, Provenance], data: StudyData) -> dict[Key, Provenance]:
+    """The evaluation results recording an env fingerprint other than the one the runs share:
+    computed in another simulation than the runs were trained and judged in (none when the runs
+    share no fingerprint, which different_code already refuses)."""
+    runs_env = shared_env_fingerprint(data)
+    if runs_env is None:
+        return {}
+    return {key: p for key, p in provenances.items() if p.env is not None and p.env != runs_env}
 
 
 def shared_env_fingerprint(data: StudyData) -> str | None:

@@ -56,7 +56,12 @@ from spotbench.report.claims import (  # noqa: E402
 from spotbench.report.data import Provenance, StudyData, provenance_of  # noqa: E402
 from spotbench.report.figures import COLORS, _finite, _save  # noqa: E402
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability, table  # noqa: E402
-from spotbench.report.provenance import different_code, evaluation_code  # noqa: E402
+from spotbench.report.provenance import (  # noqa: E402
+    describe,
+    different_code,
+    evaluation_code,
+    foreign_evaluations,
+)
 from spotbench.report.stats import probability_of_improvement, probability_of_improvement_ci  # noqa: E402
 from spotbench.study.layout import open_loop_dir, run_dir  # noqa: E402
 
@@ -346,6 +351,9 @@ def _claim_row(data: StudyData, stress: StressData, claim: RobustnessClaim) -> C
         + f"; open-loop gait {gaits}"
     )
     reason = different_code(data, [claim.best, *others], scenarios)
+    foreign = foreign_evaluations({k: p for k, p in stress.code.items() if k[1] in scenarios}, data)
+    if reason is None and foreign:
+        reason = f"stress results of {describe(foreign)} computed with another env fingerprint than the runs'"
     if reason is not None and result != "no data":
         result = f"no verdict: not one code ({reason})"
     elif result in ("supported", "contradicted"):
