@@ -234,6 +234,14 @@ def test_resume_refuses_a_run_of_another_spec_before_touching_it(tmp_path, capsy
         assert len(err) == 1 and "different" in err[0], err
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == snapshot
     assert main([*base, *ars]) == 0  # the same spec is accepted as finished
+    config = json.loads((run / "config.json").read_text())
+    for field in ("engine", "perturbations"):  # recorded before the env had them: taken at their defaults
+        del config["env"][field]
+    (run / "config.json").write_text(json.dumps(config))
+    assert main([*base, *ars]) == 0
+    config["env"]["perturbations"] = {"payload_mass": 0.5}  # a field recorded otherwise is compared
+    (run / "config.json").write_text(json.dumps(config))
+    assert main([*base, *ars]) == 2 and "different env" in capsys.readouterr().err
 
 
 def test_invalid_threads_are_refused_before_anything_is_written(tmp_path):

@@ -8,6 +8,7 @@ rollouts included: sb3-contrib's ARS counts them), and the same evaluation sched
 from __future__ import annotations
 
 import shutil
+from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -16,11 +17,11 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
+from spotbench.envs.config import EnvConfig
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
-from spotbench.sim.config import DEFAULT_ENGINE
 from spotbench.train.builders import build, load_checkpoint, training_env
 from spotbench.train.curve import LearningCurve
 from spotbench.train.hyperparams import ARSParams, SACParams
@@ -29,15 +30,30 @@ from spotbench.train.rundir import RunDir
 from spotbench.train.spec import RESUME_KEYS, TrainSpec, ars_update_cost, json_round_trip
 
 
+def with_new_fields(previous: Any) -> Any:
+    """A config.json's env as recorded before the env gained some field (the engine, the stress
+    perturbations), with each such field at its default. A field is only ever added off by
+    default and bit-identical then (the env fingerprint checks that), so such a run is the run
+    the current code would make, and may resume; a field the run did record is compared as
+    recorded."""
+    return _filled(previous, json_round_trip(asdict(EnvConfig())))
+
+
+def _filled(previous: Any, defaults: Any) -> Any:
+    if not isinstance(previous, dict) or not isinstance(defaults, dict):
+        return previous
+    added = {key: value for key, value in defaults.items() if key not in previous}
+    return {**{key: _filled(value, defaults.get(key)) for key, value in previous.items()}, **added}
+
+
 def _prepare(spec: TrainSpec, run: RunDir, resume: bool, force: bool) -> None:
     """Refuse, keep or clear the run directory, before anything in it changes: a run started with
     another spec is refused even when it is finished."""
     state = run.state()
     if run.config.is_file() and not force and state != "new":
         previous = read_json(run.config, keys=RESUME_KEYS, what="a run's config.json")
-        if isinstance(previous.get("env"), dict):  # recorded before the env had an engine: PyBullet's
-            previous["env"].setdefault("engine", DEFAULT_ENGINE)
         record = json_round_trip(spec.record())
+        previous["env"] = with_new_fields(previous.get("env"))
         for key in RESUME_KEYS:
             if previous.get(key) != record[key]:
                 raise UsageError(
