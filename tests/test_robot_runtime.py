@@ -2,7 +2,8 @@
 register bytes (against the emulated chips, whose behaviour follows the datasheets), the attitude
 filter against the simulator's attitude, and the unchanged run loop driving the simulator through
 the emulated I2C bus: it walks as deploy-check does, sits down and releases on a fall and on
-Ctrl-C/SIGTERM, keeps its deadlines on a slow bus, and logs what replays."""
+Ctrl-C/SIGTERM, keeps its deadlines on a slow bus, rides out failed transfers on a noisy one and
+stops on a chip that stays silent, and logs what replays."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from spotbench.commands.deploy_check import deploy_check
 from spotbench.deploy import Controller, mpu6050, pca9685, poses
 from spotbench.deploy.attitude import TiltFilter
 from spotbench.deploy.i2c import HardwareError
+from spotbench.deploy.imu import CALIBRATION_SAMPLES
 from spotbench.deploy.mounting import parse_mount
 from spotbench.deploy.pca9685 import Pca9685
 from spotbench.deploy.runtime import RunOptions, dry_run, termination_tilt
@@ -24,6 +26,7 @@ from spotbench.deploy.steplog import SIT, STAND, WALK, read_log, replay
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.evaluate.rehearsal import (
+    BusFaults,
     EmulatedBus,
     EmulatedMpu6050,
     EmulatedPca9685,
@@ -244,6 +247,65 @@ def test_the_loop_keeps_absolute_deadlines_and_holds_late_commands(export):
     assert (lateness[held] > 0.01).all() and (lateness[~held] <= 0.01).all() and lateness[held].max() < 0.02
 
 
+def test_failed_transfers_on_a_noisy_bus_are_ridden_out(export, tmp_path):
+    """With 10 % of the IMU's burst reads and servo writes failing, each tried twice, the
+    calibration and the walk go on: a read failing twice holds the last reading, a channel write
+    failing twice that servo's last pulse; each is counted and logged, and the robot walks about
+    as far as without failures (measured, tiny PPO policy, 3 s: 0.786 m against 0.804 m; 5 reads
+    and 29 frames failed)."""
+    clean = rehearse(Controller.load(export), seed=3, seconds=3.0, start="stand")
+    faults = BusFaults(0.1, seed=1)
+    noisy = rehearse(Controller.load(export), 3, 3.0, "stand", log_path=tmp_path / "noisy.npz", faults=faults)
+    res, log = noisy.result, noisy.result.log
+    assert res.reason == "walked the 3 s asked for" and res.released and not res.failed and not noisy.fell
+    held, failed = log.column("imu_held"), log.column("write_failed")
+    assert res.imu_misses == held.sum() > 0 and res.write_misses == failed.sum() > 10
+    for column in ("raw", "attitude"):
+        i = np.flatnonzero(held)
+        assert np.array_equal(log.column(column)[i], log.column(column)[i - 1]), column  # the last reading stands
+    pulses, i = log.column("pulses"), np.flatnonzero(failed)
+    same = pulses[i] == pulses[i - 1]
+    assert same.any(axis=1).all() and (~same).sum() > 8 * len(i)  # a failed channel holds, the others move on
+    assert np.isnan(noisy.attitude_error[held]).all() and not np.isnan(noisy.attitude_error[~held]).any()
+    assert abs(noisy.distance - clean.distance) < 0.1 * clean.distance, (noisy.distance, clean.distance)
+    assert replay(read_log(tmp_path / "noisy.npz"), Controller.load(export)).agrees  # held readings: what it saw
+
+
+def test_an_imu_outage_sits_the_robot_down(export):
+    """Silent for 80 ms (4-5 ticks), the IMU is ridden out; silent for good, after 6 ticks the
+    robot sits down (the sit-down needs no IMU) and releases; the command fails."""
+    faults = BusFaults(outages=((0x68, 2.0, 2.08), (0x68, 3.0, math.inf)))
+    r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults)
+    res, phases = r.result, r.result.log.column("phase")
+    assert res.reason == "the MPU-6050 at 0x68 stopped answering (Remote I/O error) for 6 ticks in a row"
+    assert res.outage and res.failed and res.released and not res.fell
+    time, held = res.log.column("time") + r.robot.truth[CALIBRATION_SAMPLES][0], res.log.column("imu_held")
+    assert 4 <= held[time < 2.5].sum() <= 5  # ridden out
+    assert (phases[time < 3.09] == WALK).all() and 3.09 < time[phases == SIT][0] < 3.13  # the 6th tick sits it down
+    assert (phases == SIT).sum() == round(poses.SIT_SECONDS / 0.02) and all(
+        math.isnan(r.pca.pulse_us(c)) for c in range(16)
+    )
+    dry = rehearse(Controller.load(export), seed=0, seconds=5.0, dry_run=True, faults=faults)
+    assert dry.result.reason == res.reason and dry.result.failed and dry.result.steps < 5.0 / 0.02
+
+
+def test_a_servo_board_outage_ends_the_run_and_says_the_release_failed(export):
+    """Silent for 80 ms, the PCA9685 is ridden out (the servos hold its last pulses); silent for
+    good, nothing can sit the robot down: the run ends, the full-off write is tried 3 times, and
+    the summary says to cut the servos' power."""
+    faults = BusFaults(outages=((0x40, 2.0, 2.08), (0x40, 3.0, math.inf)))
+    r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults)
+    res = r.result
+    assert (
+        res.reason
+        == "the PCA9685 at 0x40 stopped answering (Remote I/O error) for 6 frames in a row: no sit-down possible"
+    )
+    assert res.release_error == "Remote I/O error, 3 tries" and res.failed and "THE RELEASE FAILED" in res.summary()
+    time = res.log.column("time") + r.robot.truth[CALIBRATION_SAMPLES][0]
+    assert 4 <= res.log.column("write_failed")[time < 2.5].sum() <= 5 and 3.09 < time[-1] < 3.13  # the 6th
+    assert (res.log.column("phase") == WALK).all() and not any(math.isnan(r.pca.pulse_us(c)) for c in range(12))
+
+
 def test_a_rotated_mount_reads_the_same_and_a_wrong_one_is_refused(export):
     quarter = parse_mount("y,-x,z")
     plain = rehearse(Controller.load(export), seed=1, seconds=0.5, start="stand")
@@ -258,9 +320,10 @@ def test_a_rotated_mount_reads_the_same_and_a_wrong_one_is_refused(export):
 
 def test_the_robot_commands_end_to_end(export, tmp_path, capsys):
     log = tmp_path / "sim.npz"
-    assert main(["robot", "sim", str(export), "--seconds", "1", "--log", str(log)]) == 0
+    assert main(["robot", "sim", str(export), "--seconds", "1", "--log", str(log), "--i2c-errors", "0.05"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1].startswith("stopped: walked the 1 s asked for; servos released (full-off)")
+    assert "; I2C: " in out[-1] and "; I2C: 0 transfers retried" not in out[-1]
     assert main(["robot", "replay", str(log), str(export)]) == 0
     assert capsys.readouterr().out.strip().endswith("reproduced")
     for args, words in (
@@ -269,6 +332,7 @@ def test_the_robot_commands_end_to_end(export, tmp_path, capsys):
         (["robot", "run", str(export), "--imu-address", "0x90"], "outside the 7-bit I2C address range"),
         (["robot", "run", str(export), "--mount", "x,y,-z"], "mirror image"),
         (["robot", "replay", str(tmp_path / "none.npz"), str(export)], "missing log"),
+        (["robot", "sim", str(export), "--i2c-errors", "1"], "'1' is not a chance from 0 to below 1"),
     ):
         assert main(args) == 2, args
         lines = capsys.readouterr().err.strip().splitlines()

@@ -75,6 +75,14 @@ def positive_float(text: str) -> float:
     return value
 
 
+def chance(text: str) -> float:
+    """A probability of at least 0 and below 1 (a chance per event: at 1 every one fails)."""
+    value = float(_number(text, float, "a chance from 0 to below 1"))
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a chance from 0 to below 1")
+    return value
+
+
 _DURATION = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?", re.ASCII)
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spotbench.commands.options import positive_float, positive_int
+from spotbench.commands.options import chance, positive_float, positive_int
 from spotbench.commands.options import seed as seed_number
 
 
@@ -169,6 +169,14 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="tip the robot over S seconds after the start (calibration 1 s, stand-up 2 s), to see it sit down",
     )
+    sim.add_argument(
+        "--i2c-errors",
+        type=chance,
+        default=0.0,
+        metavar="P",
+        help="make each IMU read and servo write fail with chance P (errno 121), as on a noisy bus, to see the "
+        "loop ride the failures out (default: 0)",
+    )
     _mount_option(sim)
     sim.set_defaults(func=_robot_sim)
 
@@ -201,11 +209,15 @@ def _robot_run(args: argparse.Namespace) -> int:
     log = StepLog(args.log)
     if args.dry_run:
         result = runtime.dry_run(bus, controller, options, MonotonicClock(), print, feet, log)
-        print(f"dry run stopped: {result.reason}; {result.steps} readings, {result.overruns} overruns; no servo driven")
-        return 0
+        print(
+            f"dry run stopped: {result.reason}; {result.steps} readings ({result.retries} retried, "
+            f"{result.imu_misses} failed twice: the last held), "
+            f"{result.overruns} overruns; no servo driven"
+        )
+        return 1 if result.failed else 0
     result = runtime.run(bus, controller, options, MonotonicClock(), feet, log)
     print(result.summary())
-    return 1 if result.fell else 0
+    return 1 if result.failed else 0
 
 
 def _robot_level(args: argparse.Namespace) -> int:
@@ -245,7 +257,7 @@ def _robot_sim(args: argparse.Namespace) -> int:
     from spotbench.deploy.mounting import parse_mount
     from spotbench.deploy.runtime import termination_tilt
     from spotbench.deploy.steplog import WALK
-    from spotbench.evaluate.rehearsal import TIP_OVER_RAD, rehearse
+    from spotbench.evaluate.rehearsal import TIP_OVER_RAD, BusFaults, rehearse
 
     controller = Controller.load(args.export_dir)
     r = rehearse(
@@ -257,13 +269,14 @@ def _robot_sim(args: argparse.Namespace) -> int:
         mount=parse_mount(args.mount),
         tip_over=None if args.tip_over_at is None else (args.tip_over_at, TIP_OVER_RAD),
         max_tilt=termination_tilt(controller, args.max_tilt, args.export_dir),
+        faults=BusFaults(args.i2c_errors, seed=args.seed),
     )
     walk = r.result.log.column("phase") == WALK if r.result.log.rows else np.zeros(0, dtype=bool)
-    error = np.sqrt(np.mean(r.attitude_error[walk] ** 2, axis=0)) if walk.any() else np.zeros(2)
+    error = np.sqrt(np.nanmean(r.attitude_error[walk] ** 2, axis=0)) if walk.any() else np.zeros(2)
     print(
         f"rehearsal (simulated time, emulated PCA9685 and MPU-6050): walked {r.distance:.2f} m; "
         f"{'fell' if r.fell else 'did not fall'}; attitude filter vs simulator while walking: RMS roll "
         f"{error[0]:.4f}, pitch {error[1]:.4f} rad"
     )
     print(r.result.summary())
-    return 0
+    return 1 if r.result.failed else 0

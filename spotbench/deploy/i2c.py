@@ -1,5 +1,6 @@
 """The I2C bus the robot's chips hang on: what the drivers need of it (the four smbus2.SMBus
-methods they call), opening a real one, and the one error a chip that is missing or wrong gives.
+methods they call), opening a real one, the one error a chip that is missing or wrong gives, and
+how long a chip may stop answering before that is an outage rather than a transient error.
 
 smbus2 is imported only by `open_bus`, so that the rest of the robot side (and the emulated
 rehearsal, spotbench.evaluate.rehearsal, which passes its own bus) runs with numpy alone.
@@ -7,10 +8,12 @@ rehearsal, spotbench.evaluate.rehearsal, which passes its own bus) runs with num
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, TypeVar
 
 from spotbench.errors import UsageError
+
+T = TypeVar("T")
 
 
 class I2CBus(Protocol):
@@ -26,9 +29,58 @@ class I2CBus(Protocol):
     def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int]) -> Any: ...
 
 
+TRANSFER_ATTEMPTS = 2
+"""Tries of each of the loop's transfers before it counts as failed: a second try at once (a
+burst read or a channel write is well under 2 ms at 100 kHz) gets through most transient
+errors, which seldom strike twice in a row."""
+MAX_MISSED_TRANSFERS = 5
+"""Ticks in a row (100 ms at the 50 Hz control rate) that a chip may fail the loop's transfers,
+each after its TRANSFER_ATTEMPTS, and be ridden out. On a Raspberry Pi an I2C transfer fails now
+and then (errno 121 or 5: a servo's current spike on the ground, a weak pull-up), and dropping
+the robot for one would cost more than the failure does: a failed IMU read holds the last
+reading for a tick, as the stress suite's stuck readings hold every sensor for 100 ms
+(committed verdict study: a 2-10 % chance per step of such a hold cost the policies 4-7 % of
+their return), and a failed channel write holds that servo's last pulse, as a late command
+holds all of them. A chip silent for longer is an outage: the IMU's stops the walk (the
+sit-down needs no IMU); the PCA9685's (every channel failing) ends the run with the release."""
+
+
 class HardwareError(UsageError):
     """A chip that does not answer, or is not the chip expected: one line naming the address,
     the bus and what answered."""
+
+
+class RetryingBus:
+    """A bus whose block transfers (the loop's kind: the IMU's bursts, the servo channels' writes)
+    are tried again at once when they fail, TRANSFER_ATTEMPTS tries in all, the last try's error
+    raised; `retries` counts the second tries that were needed (a noisy bus shows there first).
+    Byte transfers (the chips' set-up) are passed through: a set-up that fails is refused whole."""
+
+    def __init__(self, bus: I2CBus) -> None:
+        self.bus = bus
+        self.retries = 0
+
+    def _retried(self, transfer: Callable[..., T], *args: Any) -> T:
+        for attempt in range(1, TRANSFER_ATTEMPTS + 1):
+            try:
+                return transfer(*args)
+            except OSError:
+                if attempt == TRANSFER_ATTEMPTS:
+                    raise
+                self.retries += 1
+        raise AssertionError("unreachable")
+
+    def read_byte_data(self, i2c_addr: int, register: int) -> int:
+        return self.bus.read_byte_data(i2c_addr, register)
+
+    def write_byte_data(self, i2c_addr: int, register: int, value: int) -> Any:
+        return self.bus.write_byte_data(i2c_addr, register, value)
+
+    def read_i2c_block_data(self, i2c_addr: int, register: int, length: int) -> list[int]:
+        return self._retried(self.bus.read_i2c_block_data, i2c_addr, register, length)
+
+    def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int]) -> Any:
+        return self._retried(self.bus.write_i2c_block_data, i2c_addr, register, data)
 
 
 def open_bus(number: int) -> I2CBus:

@@ -11,7 +11,7 @@ import numpy as np
 
 from spotbench.deploy.attitude import TiltFilter
 from spotbench.deploy.clock import Clock, sleep_for
-from spotbench.deploy.i2c import HardwareError, I2CBus
+from spotbench.deploy.i2c import MAX_MISSED_TRANSFERS, HardwareError, I2CBus
 from spotbench.deploy.mpu6050 import Mpu6050
 
 CALIBRATION_SAMPLES = 100
@@ -46,6 +46,10 @@ class BodyImu:
         self.chip, self.mount = chip, mount
         self.filter = TiltFilter(dt)
         self.gyro_bias = np.zeros(3)
+        self.rest: ImuReading | None = None
+        """The calibration's reading at rest (its last counts, no rate, the mean specific force):
+        what stands in for a first read that fails."""
+        self._last_raw = np.zeros(7)
 
     @classmethod
     def start(
@@ -63,13 +67,24 @@ class BodyImu:
 
     def at_rest(self, clock: Clock, samples: int, during: str, advice: str) -> tuple[np.ndarray, np.ndarray]:
         """`samples` body-frame readings CALIBRATION_INTERVAL_S apart: (samples, 3) rates and
-        specific forces. A gyro axis spreading more than MAX_REST_SPREAD means the robot moved
-        `during` the measurement, which is refused (one line ending in `advice`)."""
-        gyros, accels = [], []
-        start = clock.now()
-        for i in range(samples):
-            clock.sleep_until(start + i * CALIBRATION_INTERVAL_S)
-            _, gyro, accel = self._body()
+        specific forces. A read that fails is tried again at the next interval, up to
+        MAX_MISSED_TRANSFERS in a row (spotbench.deploy.i2c). A gyro axis spreading more than
+        MAX_REST_SPREAD means the robot moved `during` the measurement, which is refused (one line
+        ending in `advice`)."""
+        gyros: list[np.ndarray] = []
+        accels: list[np.ndarray] = []
+        start, attempt, missed = clock.now(), 0, 0
+        while len(gyros) < samples:
+            clock.sleep_until(start + attempt * CALIBRATION_INTERVAL_S)
+            attempt += 1
+            try:
+                raw, gyro, accel = self._body()
+            except HardwareError as exc:
+                missed += 1
+                if missed > MAX_MISSED_TRANSFERS:
+                    raise HardwareError(f"{exc} during {during}, {missed} reads in a row") from None
+                continue
+            missed, self._last_raw = 0, raw
             gyros.append(gyro)
             accels.append(accel)
         spread = float(np.std(gyros, axis=0).max())
@@ -85,7 +100,10 @@ class BodyImu:
         specific force; returns roll and pitch at rest. A robot that moved is refused."""
         gyros, accels = self.at_rest(clock, CALIBRATION_SAMPLES, "the gyro calibration", "start it lying still")
         self.gyro_bias = np.mean(gyros, axis=0)
-        return self.filter.reset(np.mean(accels, axis=0))
+        accel = np.mean(accels, axis=0)
+        roll, pitch = self.filter.reset(accel)
+        self.rest = ImuReading(self._last_raw, np.zeros(3), accel, roll, pitch)
+        return roll, pitch
 
     def read(self) -> ImuReading:
         """One burst, in the body frame, filtered."""

@@ -75,6 +75,15 @@ def setup_writes(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> l
     ]
 
 
+class FrameError(OSError):
+    """Channels of a frame whose writes failed (their outputs keep the last pulse); the errno
+    and message are the last failure's."""
+
+    def __init__(self, channels: list[int], cause: OSError) -> None:
+        super().__init__(cause.errno, cause.strerror or str(cause))
+        self.channels = channels
+
+
 class Pca9685:
     """A PCA9685 on an I2C bus, sending servo pulse widths every control period."""
 
@@ -116,10 +125,18 @@ class Pca9685:
 
     def write(self, pulse_us: np.ndarray, channels: Sequence[int]) -> None:
         """One pulse width (µs) per channel, e.g. Controller.pulse_widths(q) and the
-        calibration's channels."""
+        calibration's channels. A channel whose write fails keeps its last pulse; the others
+        are still written, and then FrameError names the channels that failed."""
+        failed, error = [], None
         for channel, off in zip(channels, pulse_counts(pulse_us, self.prescale, self.oscillator_hz).tolist()):
             register, data = channel_write(int(channel), off)
-            self.bus.write_i2c_block_data(self.address, register, data)
+            try:
+                self.bus.write_i2c_block_data(self.address, register, data)
+            except OSError as exc:
+                failed.append(int(channel))
+                error = exc
+        if error is not None:
+            raise FrameError(failed, error)
 
     def release(self) -> None:
         """All outputs fully off: the servos stop holding (ALL_LED_OFF_H's full-off bit)."""

@@ -12,10 +12,15 @@ attitude filter and the tilt check run from the first stand-up step.
 
 What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C) or
 SIGTERM; roll or pitch beyond the tilt at which the training ended an episode as a fall (the
-export's termination.max_tilt). Each of them sits the robot down first; a second signal during
-the sit-down releases the servos at once. Whatever else happens (an exception, a chip that stops
-answering), the servos are released on the way out. Every pulse sent is clipped to the
-calibration's limits (Calibration.pulse_widths) before it reaches the chip.
+export's termination.max_tilt); the IMU silent for more than MAX_MISSED_TRANSFERS ticks in a
+row (spotbench.deploy.i2c; fewer are ridden out, the last reading held). Each of them sits the
+robot down first; a second signal during the sit-down releases the servos at once. A channel
+whose write fails holds its last pulse; the PCA9685 silent on every channel for more than
+MAX_MISSED_TRANSFERS frames in a row ends the run at once, since nothing can sit the robot
+down. Whatever else happens (an exception), the servos are released on the way out; a release
+that fails RELEASE_ATTEMPTS times is said in the summary, and the command exits non-zero.
+Every pulse sent is clipped to the calibration's limits (Calibration.pulse_widths) before it
+reaches the chip.
 
 The same function drives the simulator in the rehearsal (spotbench.evaluate.rehearsal), through
 an emulated bus and the simulator's clock: nothing here knows which.
@@ -39,7 +44,7 @@ from spotbench.deploy.bundle import LEVEL_FILE, SPEC_FILE, ExportError, read_jso
 from spotbench.deploy.clock import Clock, sleep_for
 from spotbench.deploy.controller import Controller
 from spotbench.deploy.feet import Feet
-from spotbench.deploy.i2c import HardwareError, I2CBus
+from spotbench.deploy.i2c import MAX_MISSED_TRANSFERS, HardwareError, I2CBus, RetryingBus
 from spotbench.deploy.imu import BodyImu, ImuReading
 from spotbench.deploy.level import rotation_angle
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
@@ -51,6 +56,9 @@ from spotbench.errors import UsageError
 
 DRY_RUN_PRINT_S = 0.5
 """--dry-run prints the sensors twice a second."""
+RELEASE_ATTEMPTS = 3
+"""Tries of the full-off write before the run says the servos may still hold: the release is
+the one write that must get through."""
 
 
 def termination_tilt(controller: Controller, override: float | None = None, export_dir: Path | None = None) -> float:
@@ -117,18 +125,37 @@ class RunResult:
     held: int = 0
     missed: int = 0
     released: bool = False
+    release_error: str = ""
+    """Why the full-off write failed RELEASE_ATTEMPTS times; empty when it got through."""
+    retries: int = 0
+    """Block transfers that needed their second try (spotbench.deploy.i2c.RetryingBus)."""
+    imu_misses: int = 0
+    """Ticks whose IMU read failed (the last reading held)."""
+    write_misses: int = 0
+    """Ticks whose frame of pulse writes failed on some channel (those held the last pulse)."""
+    outage: bool = False
+    """A chip stayed silent past MAX_MISSED_TRANSFERS and ended the walk."""
     log: StepLog = field(default_factory=StepLog)
+
+    @property
+    def failed(self) -> bool:
+        """It ended by a fall, an outage or a failed release (the command's exit status is 1)."""
+        return self.fell or self.outage or bool(self.release_error)
 
     def summary(self) -> str:
         """One line: why it stopped, and how the loop kept its time."""
         compute = self.log.column("compute") if self.log.rows else np.zeros(1)
         period = self.log.column("period")[1:] if len(self.log.rows) > 1 else np.full(1, math.nan)
-        servos = "servos released (full-off)" if self.released else "no servo was driven"
+        if self.release_error:
+            servos = f"THE RELEASE FAILED ({self.release_error}): the servos may still hold, cut their power"
+        else:
+            servos = "servos released (full-off)" if self.released else "no servo was driven"
         return (
             f"stopped: {self.reason}; {servos}; {self.steps} steps ({self.walk_steps} walking), "
-            f"{self.overruns} overruns, {self.held} held, {self.missed} missed; compute median "
-            f"{1e3 * float(np.median(compute)):.2f} ms, max {1e3 * float(compute.max()):.2f} ms; period mean "
-            f"{1e3 * float(np.mean(period)):.2f} ms, max {1e3 * float(np.max(period)):.2f} ms"
+            f"{self.overruns} overruns, {self.held} held, {self.missed} missed; I2C: {self.retries} transfers "
+            f"retried, failed twice in {self.imu_misses} IMU reads and {self.write_misses} servo frames; "
+            f"compute median {1e3 * float(np.median(compute)):.2f} ms, max {1e3 * float(compute.max()):.2f} ms; "
+            f"period mean {1e3 * float(np.mean(period)):.2f} ms, max {1e3 * float(np.max(period)):.2f} ms"
         )
 
 
@@ -213,6 +240,32 @@ class _Robot:
         self.pulses = controller.pulse_widths(self.rest)
         self.walk_limit = None if options.seconds is None else int(round(options.seconds / self.dt))
         self.channels = [int(channel) for channel in controller.calibration.channels]
+        self.silent_frames = 0
+        self.board_silent = False
+        """The PCA9685 failed every channel for more than MAX_MISSED_TRANSFERS frames in a row."""
+
+    def send(self, q: np.ndarray) -> bool:
+        """Write q's pulses; False when some channel's write failed (that channel keeps its last
+        pulse: `pulses` is what the chip has). A board silent on every channel for more than
+        MAX_MISSED_TRANSFERS frames in a row sets `board_silent` and the reason."""
+        pulses = self.controller.pulse_widths(q)
+        try:
+            self.pca.write(pulses, self.channels)
+        except OSError as exc:  # FrameError: the other channels were written
+            kept = np.isin(self.channels, getattr(exc, "channels", self.channels))
+            self.pulses = np.where(kept, self.pulses, pulses)
+            self.silent_frames = self.silent_frames + 1 if kept.all() else 0
+            self.result.write_misses += 1
+            if self.silent_frames > MAX_MISSED_TRANSFERS:
+                silent = (
+                    f"the PCA9685 at 0x{self.options.pca_address:02x} stopped answering ({exc.strerror or exc}) "
+                    f"for {self.silent_frames} frames in a row: no sit-down possible"
+                )
+                self.result.reason = f"{self.result.reason}; {silent}" if self.result.reason else silent
+                self.result.outage = self.board_silent = True
+            return False
+        self.pulses, self.sent, self.silent_frames = pulses, q, 0
+        return True
 
     def stop(self, reason: str, fell: bool = False) -> None:
         self.result.reason, self.result.fell = reason, fell
@@ -267,9 +320,10 @@ def run(
     check_feet(controller, feet is not None)
     result = RunResult("", log=log if log is not None else StepLog())
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
-    pca = Pca9685(bus, options.pca_address)
+    retrying = RetryingBus(bus)
+    pca = Pca9685(retrying, options.pca_address)
     pca.check(where)
-    imu = _start_imu(bus, options, clock, controller.control_dt)
+    imu = _start_imu(retrying, options, clock, controller.control_dt)
     result.chip = imu.chip.chip
     signals = StopSignals()
     robot = _Robot(controller, pca, options, result)
@@ -287,20 +341,68 @@ def run(
             raise
         finally:
             if result.released:
-                pca.release()
-            result.log.meta["reason"] = result.reason
+                _release(pca, result)
+            result.retries = retrying.retries
+            result.log.meta.update(
+                reason=result.reason,
+                release_error=result.release_error,
+                retries=result.retries,
+                imu_misses=result.imu_misses,
+                write_misses=result.write_misses,
+            )
             result.log.save()
     return result
+
+
+def _release(pca: Pca9685, result: RunResult) -> None:
+    """Full-off, tried RELEASE_ATTEMPTS times; what failed goes into `result`, never raised, so
+    that the log is saved and an exception on its way out is not replaced."""
+    for attempt in range(1, RELEASE_ATTEMPTS + 1):
+        try:
+            pca.release()
+            return
+        except OSError as exc:
+            if attempt == RELEASE_ATTEMPTS:
+                result.release_error = f"{exc.strerror or exc}, {RELEASE_ATTEMPTS} tries"
+
+
+class _HeldImu:
+    """The calibrated IMU as the loop reads it: a failed read holds the last reading (at first,
+    the calibration's at rest), up to MAX_MISSED_TRANSFERS ticks in a row; past that, `silent`
+    says why the walk must stop."""
+
+    def __init__(self, imu: BodyImu, result: RunResult) -> None:
+        assert imu.rest is not None, "the IMU is read only after its calibration"
+        self.imu, self.result = imu, result
+        self.last: ImuReading = imu.rest
+        self.missed = 0
+        self.silent = ""
+
+    def read(self) -> tuple[ImuReading, bool]:
+        """This tick's reading, and whether it is the last one held."""
+        try:
+            self.last, self.missed = self.imu.read(), 0
+            return self.last, False
+        except HardwareError as exc:
+            self.missed += 1
+            self.result.imu_misses += 1
+            if self.missed > MAX_MISSED_TRANSFERS and not self.silent:
+                self.silent = f"{exc} for {self.missed} ticks in a row"
+                self.result.outage = True
+            return self.last, True
 
 
 def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals: StopSignals) -> None:
     result, controller = robot.result, robot.controller
     schedule = Schedule(clock, controller.control_dt)
     seen = 0
+    sensors = _HeldImu(imu, result)
     while True:
         tick = schedule.wait()
-        reading = imu.read()
+        reading, imu_held = sensors.read()
         contacts = feet.read() if feet is not None else None
+        if sensors.silent and robot.phase != SIT:
+            robot.stop(sensors.silent)
         if len(signals.received) > seen:
             seen = len(signals.received)
             name = _describe_signal(signals.received[-1])
@@ -309,22 +411,21 @@ def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals:
                 break
             robot.stop(f"{name} during the {'stand-up' if robot.phase == STAND else 'walk'}")
         row = _row(tick, schedule.start, robot.phase, reading, contacts)
-        row.update(obs=np.full(controller.observation_dim, np.nan), action=np.full(14, np.nan))
+        row.update(obs=np.full(controller.observation_dim, np.nan), action=np.full(14, np.nan), imu_held=imu_held)
         q = robot.command(reading, contacts, row)
         if q is None:
             break
         row["phase"] = robot.phase
         row.update(compute=clock.now() - tick.woke, lateness=clock.now() - tick.deadline)
         held = schedule.late(tick)
-        if not held:
-            robot.pulses = controller.pulse_widths(q)
-            robot.pca.write(robot.pulses, robot.channels)
-            robot.sent = q
+        write_failed = False if held else not robot.send(q)
         schedule.finish(tick)
-        row.update(targets=q, pulses=robot.pulses, held=held, busy=clock.now() - tick.woke)
+        row.update(targets=q, pulses=robot.pulses, held=held, write_failed=write_failed, busy=clock.now() - tick.woke)
         result.log.append(**row)
         result.steps += 1
         result.overruns, result.held, result.missed = schedule.overruns, schedule.held, schedule.missed
+        if robot.board_silent:
+            break
     result.log.meta.update(overruns=schedule.overruns, missed=schedule.missed)
 
 
@@ -341,8 +442,9 @@ def dry_run(
     PCA9685 is only looked for. Ends after --seconds or at a signal."""
     result = RunResult("", log=log if log is not None else StepLog())
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
-    Pca9685(bus, options.pca_address).check(where)
-    imu = _start_imu(bus, options, clock, controller.control_dt)
+    retrying = RetryingBus(bus)
+    Pca9685(retrying, options.pca_address).check(where)
+    imu = _start_imu(retrying, options, clock, controller.control_dt)
     result.chip = imu.chip.chip
     signals = StopSignals()
     every = max(1, int(round(DRY_RUN_PRINT_S / controller.control_dt)))
@@ -357,13 +459,14 @@ def dry_run(
             )
             result.log.meta.update(control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, **_level_meta(options))
             schedule = Schedule(clock, controller.control_dt)
+            sensors = _HeldImu(imu, result)
             limit = None if options.seconds is None else int(round(options.seconds / controller.control_dt))
-            while not signals.received and (limit is None or result.steps < limit):
+            while not signals.received and not sensors.silent and (limit is None or result.steps < limit):
                 tick = schedule.wait()
-                reading = imu.read()
+                reading, imu_held = sensors.read()
                 contacts = feet.read() if feet is not None else None
                 row = _row(tick, schedule.start, DRY_RUN, reading, contacts)
-                row["compute"] = clock.now() - tick.woke
+                row.update(compute=clock.now() - tick.woke, imu_held=imu_held)
                 schedule.finish(tick)
                 row["busy"] = clock.now() - tick.woke
                 result.log.append(**row)
@@ -375,13 +478,16 @@ def dry_run(
                         + " rad/s  accel "
                         + " ".join(f"{v:+.2f}" for v in reading.accel)
                         + f" m/s^2{feet_text}"
+                        + (" (this read failed: the last reading held)" if imu_held else "")
                     )
                 result.steps += 1
             result.overruns, result.missed = schedule.overruns, schedule.missed
-            result.reason = (
-                f"{_describe_signal(signals.received[0])}" if signals.received else f"read for {options.seconds:g} s"
-            )
+            if signals.received:
+                result.reason = _describe_signal(signals.received[0])
+            else:
+                result.reason = sensors.silent or f"read for {options.seconds:g} s"
         finally:
-            result.log.meta["reason"] = result.reason
+            result.retries = retrying.retries
+            result.log.meta.update(reason=result.reason, retries=result.retries, imu_misses=result.imu_misses)
             result.log.save()
     return result

@@ -10,11 +10,14 @@ One array per field, one row per tick (stand-up, walk and sit-down; PHASES names
   held       the command was late and not sent                    compute  s from waking to the command ready
   lateness   s from the deadline to the command ready             busy     s from waking to the writes' end
   period     s since the previous tick woke
+  imu_held   the IMU read failed: the last reading stands in      write_failed  the pulse writes failed
 and, once: control_dt, reason (why it stopped), gyro_bias, mount (--mount's chip -> body rotation),
 level (the level rotation applied after it, spotbench.deploy.level; the identity without one), chip,
-overruns, missed. The file is written when the run ends, also when it ends by a signal or an
-error, under a temporary name renamed into place (spotbench.fileio), so a reader finds the whole
-log or none.
+overruns, missed, retries (block transfers that needed a second try), imu_misses and
+write_misses (reads and frames that failed twice, ridden out),
+release_error (empty unless the full-off write failed). The file is written when the run ends,
+also when it ends by a signal or an error, under a temporary name renamed into place
+(spotbench.fileio), so a reader finds the whole log or none.
 
 `replay` puts the logged observations of the walk back through an export's controller and
 compares what it does with what the robot did: the same actions and joint targets, and the same

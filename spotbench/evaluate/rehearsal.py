@@ -4,7 +4,8 @@ emulated I2C hardware: `spotbench robot sim`, and the tests of the robot side en
 - EmulatedBus stands in for smbus2.SMBus: chips by address, OSError (errno 121, what smbus2 raises
   on a Raspberry Pi) for an address where none is, and the bus's transfer time (9 clocks a byte at
   `bus_hz`, 100 kHz as a Pi runs it unless told otherwise) charged to the simulated clock, so the
-  loop's timing is that of the real bus.
+  loop's timing is that of the real bus. With BusFaults, transfers also fail as on a noisy bus:
+  the repeated ones at random, and every one to a chip during its outage.
 - EmulatedPca9685 decodes register writes as the chip does (datasheet rev. 4): single-byte writes
   and block writes (auto-incrementing with MODE1's AI bit, into one register without it),
   PRE_SCALE taken only while MODE1's SLEEP bit is set, no outputs while asleep, RESTART cleared by
@@ -105,19 +106,51 @@ class Device:
         raise NotImplementedError
 
 
+@dataclass(frozen=True)
+class BusFaults:
+    """Transfers that fail with errno 121, as on a Pi whose bus a servo's current spike or a weak
+    pull-up disturbs: each block transfer (the loop's repeated kind: the IMU's burst reads, the
+    PCA9685's pulse writes; the set-up's byte transfers are spared) with chance `rate`, drawn
+    from `seed`; and every transfer to a chip during one of its `outages`, (address, from, to) in
+    s of simulated time."""
+
+    rate: float = 0.0
+    seed: int = 0
+    outages: tuple[tuple[int, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.rate < 1.0:
+            raise ValueError(f"an I2C error rate is a chance per transfer in [0, 1), got {self.rate}")
+
+
 class EmulatedBus:
     """An smbus2.SMBus stand-in holding emulated chips (module docstring)."""
 
-    def __init__(self, devices: dict[int, Device], clock: SimClock | None = None, bus_hz: float = DEFAULT_BUS_HZ):
+    def __init__(
+        self,
+        devices: dict[int, Device],
+        clock: SimClock | None = None,
+        bus_hz: float = DEFAULT_BUS_HZ,
+        faults: BusFaults | None = None,
+    ):
         self.devices, self.clock, self.bus_hz = devices, clock, bus_hz
+        self.faults = BusFaults() if faults is None else faults
+        self._rng = np.random.default_rng(self.faults.seed)
 
-    def _device(self, address: int, payload: int, read: bool) -> Device:
+    def _device(self, address: int, payload: int, read: bool, block: bool = False) -> Device:
         if self.clock is not None:  # address (+ register, + a repeated start and address to read) + payload
             self.clock.charge(BITS_PER_BYTE * (payload + (3 if read else 2)) / self.bus_hz)
         device = self.devices.get(address)
-        if device is None:
+        if device is None or self._fails(address, block):
             raise OSError(errno.EREMOTEIO, "Remote I/O error")
         return device
+
+    def _fails(self, address: int, block: bool) -> bool:
+        f = self.faults
+        now = self.clock.now() if self.clock is not None else 0.0
+        if any(a == address and start <= now < end for a, start, end in f.outages):
+            return True
+        return block and f.rate > 0.0 and bool(self._rng.random() < f.rate)
 
     def read_byte_data(self, i2c_addr: int, register: int) -> int:
         return self._device(i2c_addr, 1, True).read(register, 1)[0]
@@ -126,10 +159,10 @@ class EmulatedBus:
         self._device(i2c_addr, 1, False).write(register, [value])
 
     def read_i2c_block_data(self, i2c_addr: int, register: int, length: int) -> list[int]:
-        return self._device(i2c_addr, length, True).read(register, length)
+        return self._device(i2c_addr, length, True, block=True).read(register, length)
 
     def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int]) -> None:
-        self._device(i2c_addr, len(data), False).write(register, list(data))
+        self._device(i2c_addr, len(data), False, block=True).write(register, list(data))
 
 
 class EmulatedPca9685(Device):
@@ -346,7 +379,8 @@ class Rehearsal:
     fell: bool
     """The simulator's fall test failed at some walking step."""
     attitude_error: np.ndarray
-    """(steps, 2) filtered minus true roll and pitch at every tick, wrapped to [-pi, pi)."""
+    """(steps, 2) filtered minus true roll and pitch at every tick, wrapped to [-pi, pi); nan at a
+    tick whose IMU read failed."""
     pca: EmulatedPca9685
     robot: SimulatedRobot
     lines: list[str] = field(default_factory=list)
@@ -379,6 +413,7 @@ def _rig(
     bus_hz: float,
     tip_over: tuple[float, float] | None,
     clock_type: type[SimClock],
+    faults: BusFaults | None,
 ) -> Iterator[_Rig]:
     """The episode `seed` of the policy's environment, the robot spawned as `start` says, behind
     an emulated PCA9685 and MPU-6050 (that one sitting as `chip_mount`); closed on the way out."""
@@ -400,7 +435,7 @@ def _rig(
         chip = EmulatedPca9685()
         robot.pca = chip
         imu = EmulatedMpu6050(robot, chip_mount, who_am_i)
-        bus = EmulatedBus({pca.DEFAULT_ADDRESS: chip, mpu.DEFAULT_ADDRESS: imu}, clock, bus_hz)
+        bus = EmulatedBus({pca.DEFAULT_ADDRESS: chip, mpu.DEFAULT_ADDRESS: imu}, clock, bus_hz, faults)
         yield _Rig(env, robot, clock, chip, bus, config.contact_sensing)
     finally:
         env.close()
@@ -425,6 +460,7 @@ def rehearse(
     level: np.ndarray | None = None,
     dry_run: bool = False,
     settle: float = 0.0,
+    faults: BusFaults | None = None,
 ) -> Rehearsal:
     """One run of `robot run` on the simulated robot. `start` "rest": spawned crouched in the
     rest pose, it stands up; "stand": spawned standing as every training episode starts (the
@@ -433,7 +469,8 @@ def rehearse(
     `tip_over` (time s, roll rad) tips the body over during the run; `level` is the level
     rotation the loop applies after `mount` (RunOptions.level: an imu.json's); `dry_run` runs
     `robot run --dry-run` instead, for `seconds`, its printed lines in Rehearsal.lines; `settle`
-    s pass after the spawn before the command starts (the robot set down, then started)."""
+    s pass after the spawn before the command starts (the robot set down, then started);
+    `faults` makes I2C transfers fail (BusFaults)."""
     mount = np.eye(3) if mount is None else mount
     with _rig(
         controller,
@@ -448,6 +485,7 @@ def rehearse(
         bus_hz,
         tip_over,
         clock_type,
+        faults,
     ) as rig:
         options = RunOptions(
             max_tilt=termination_tilt(controller, max_tilt),
@@ -511,6 +549,7 @@ def rehearse_level(
         DEFAULT_BUS_HZ,
         tip_over,
         SimClock,
+        None,
     ) as rig:
         rig.clock.sleep_until(settle)
         first = len(rig.robot.truth)
@@ -521,12 +560,15 @@ def rehearse_level(
 
 def _outcome(result: RunResult, log: StepLog, chip: EmulatedPca9685, robot: SimulatedRobot) -> Rehearsal:
     """The loop's ticks beside the simulator's truth at each tick's IMU read (the calibration's
-    reads come first)."""
-    truth = np.array(robot.truth[CALIBRATION_SAMPLES:]).reshape(-1, 5)[: len(log.rows)]
+    reads come first). A tick whose read failed (its reading held) has no truth of its own: its
+    attitude error is nan, and the distance and the fall test skip it."""
     if not log.rows:
         return Rehearsal(result, 0.0, False, np.zeros((0, 2)), chip, robot)
-    walk = log.column("phase") == WALK
-    distance = float(truth[walk][-1, 3] - truth[walk][0, 3]) if walk.any() else 0.0
-    fell = bool(truth[walk][:, 4].any())
+    fresh = ~log.column("imu_held").astype(bool)
+    truth = np.full((len(log.rows), 5), np.nan)
+    truth[fresh] = np.array(robot.truth[CALIBRATION_SAMPLES:]).reshape(-1, 5)[: int(fresh.sum())]
+    walk = truth[(log.column("phase") == WALK) & fresh]
+    distance = float(walk[-1, 3] - walk[0, 3]) if len(walk) else 0.0
+    fell = bool(walk[:, 4].any())
     error = (log.column("attitude") - truth[:, 1:3] + math.pi) % (2.0 * math.pi) - math.pi
     return Rehearsal(result, distance, fell, error, chip, robot)
