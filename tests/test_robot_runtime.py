@@ -250,60 +250,88 @@ def test_the_loop_keeps_absolute_deadlines_and_holds_late_commands(export):
 def test_failed_transfers_on_a_noisy_bus_are_ridden_out(export, tmp_path):
     """With 10 % of the IMU's burst reads and servo writes failing, each tried twice, the
     calibration and the walk go on: a read failing twice holds the last reading, a channel write
-    failing twice that servo's last pulse; each is counted and logged, and the robot walks about
-    as far as without failures (measured, tiny PPO policy, 3 s: 0.786 m against 0.804 m; 5 reads
-    and 29 frames failed)."""
-    clean = rehearse(Controller.load(export), seed=3, seconds=3.0, start="stand")
+    failing twice that servo's last pulse while the others are written; each is counted and
+    logged, and the robot walks about as far as without failures (measured, tiny PPO policy,
+    3 s: 0.827 m against 0.804 m; 3 reads and 30 frames failed twice, 303 transfers retried)."""
+    controller = Controller.load(export)
+    clean = rehearse(controller, seed=3, seconds=3.0, start="stand")
     faults = BusFaults(0.1, seed=1)
-    noisy = rehearse(Controller.load(export), 3, 3.0, "stand", log_path=tmp_path / "noisy.npz", faults=faults)
+    noisy = rehearse(controller, 3, 3.0, "stand", log_path=tmp_path / "noisy.npz", faults=faults)
     res, log = noisy.result, noisy.result.log
     assert res.reason == "walked the 3 s asked for" and res.released and not res.failed and not noisy.fell
     held, failed = log.column("imu_held"), log.column("write_failed")
-    assert res.imu_misses == held.sum() > 0 and res.write_misses == failed.sum() > 10
+    assert res.imu_misses == held.sum() > 0 and res.write_misses == failed.sum() > 10 and res.retries > 50
+    i = np.flatnonzero(held)
+    assert i.min() > 0  # the first tick read
     for column in ("raw", "attitude"):
-        i = np.flatnonzero(held)
         assert np.array_equal(log.column(column)[i], log.column(column)[i - 1]), column  # the last reading stands
-    pulses, i = log.column("pulses"), np.flatnonzero(failed)
-    same = pulses[i] == pulses[i - 1]
-    assert same.any(axis=1).all() and (~same).sum() > 8 * len(i)  # a failed channel holds, the others move on
+    commanded = np.array([controller.pulse_widths(q) for q in log.column("targets")])
+    pulses, late = log.column("pulses"), log.column("held")
+    assert np.array_equal(pulses[~failed & ~late], commanded[~failed & ~late])  # a good frame: all of it
+    stale = (pulses != commanded)[failed]  # a failed frame: the channels that failed hold their last pulse
+    assert stale.any(axis=1).all() and stale.sum() < 3 * len(stale)
     assert np.isnan(noisy.attitude_error[held]).all() and not np.isnan(noisy.attitude_error[~held]).any()
     assert abs(noisy.distance - clean.distance) < 0.1 * clean.distance, (noisy.distance, clean.distance)
-    assert replay(read_log(tmp_path / "noisy.npz"), Controller.load(export)).agrees  # held readings: what it saw
+    assert replay(read_log(tmp_path / "noisy.npz"), controller).agrees  # held readings: what the policy saw
+
+
+def _loop_start(r) -> float:
+    """Simulated time of the loop's first tick: its read follows the calibration's."""
+    return r.robot.truth[CALIBRATION_SAMPLES][0]
 
 
 def test_an_imu_outage_sits_the_robot_down(export):
-    """Silent for 80 ms (4-5 ticks), the IMU is ridden out; silent for good, after 6 ticks the
-    robot sits down (the sit-down needs no IMU) and releases; the command fails."""
+    """Silent for 80 ms (4-5 ticks), the IMU is ridden out; silent for 100 ms (the 6th tick),
+    the robot sits down (the sit-down needs no IMU) and releases; the command fails. The same
+    silence ends a dry run, and one during the gyro calibration refuses to start."""
     faults = BusFaults(outages=((0x68, 2.0, 2.08), (0x68, 3.0, math.inf)))
     r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults)
     res, phases = r.result, r.result.log.column("phase")
-    assert res.reason == "the MPU-6050 at 0x68 stopped answering (Remote I/O error) for 6 ticks in a row"
+    assert res.reason == "the MPU-6050 at 0x68 stopped answering (Remote I/O error) for 0.10 s"
     assert res.outage and res.failed and res.released and not res.fell
-    time, held = res.log.column("time") + r.robot.truth[CALIBRATION_SAMPLES][0], res.log.column("imu_held")
+    time, held = res.log.column("time") + _loop_start(r), res.log.column("imu_held")
     assert 4 <= held[time < 2.5].sum() <= 5  # ridden out
     assert (phases[time < 3.09] == WALK).all() and 3.09 < time[phases == SIT][0] < 3.13  # the 6th tick sits it down
-    assert (phases == SIT).sum() == round(poses.SIT_SECONDS / 0.02) and all(
-        math.isnan(r.pca.pulse_us(c)) for c in range(16)
-    )
+    assert (phases == SIT).sum() == round(poses.SIT_SECONDS / 0.02)
+    assert all(math.isnan(r.pca.pulse_us(c)) for c in range(16))
     dry = rehearse(Controller.load(export), seed=0, seconds=5.0, dry_run=True, faults=faults)
     assert dry.result.reason == res.reason and dry.result.failed and dry.result.steps < 5.0 / 0.02
+    with pytest.raises(HardwareError) as refused:
+        rehearse(Controller.load(export), seed=0, seconds=1.0, faults=BusFaults(outages=((0x68, 0.5, math.inf),)))
+    assert _one_line(refused).endswith("stopped answering (Remote I/O error) during the gyro calibration, for 0.10 s")
 
 
 def test_a_servo_board_outage_ends_the_run_and_says_the_release_failed(export):
     """Silent for 80 ms, the PCA9685 is ridden out (the servos hold its last pulses); silent for
-    good, nothing can sit the robot down: the run ends, the full-off write is tried 3 times, and
-    the summary says to cut the servos' power."""
+    100 ms, nothing can sit the robot down: the run ends, the full-off write is tried 10 times
+    over 0.9 s, and the summary says to cut the servos' power. A board back within that second
+    is released."""
     faults = BusFaults(outages=((0x40, 2.0, 2.08), (0x40, 3.0, math.inf)))
     r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults)
     res = r.result
-    assert (
-        res.reason
-        == "the PCA9685 at 0x40 stopped answering (Remote I/O error) for 6 frames in a row: no sit-down possible"
-    )
-    assert res.release_error == "Remote I/O error, 3 tries" and res.failed and "THE RELEASE FAILED" in res.summary()
-    time = res.log.column("time") + r.robot.truth[CALIBRATION_SAMPLES][0]
+    assert res.reason == "the PCA9685 at 0x40 stopped answering (Remote I/O error) for 0.10 s: no sit-down possible"
+    assert res.release_error == "full-off failed: Remote I/O error, 10 tries" and "THE RELEASE FAILED" in res.summary()
+    assert res.failed and not any(math.isnan(r.pca.pulse_us(c)) for c in range(12))  # still pulsing
+    time = res.log.column("time") + _loop_start(r)
     assert 4 <= res.log.column("write_failed")[time < 2.5].sum() <= 5 and 3.09 < time[-1] < 3.13  # the 6th
-    assert (res.log.column("phase") == WALK).all() and not any(math.isnan(r.pca.pulse_us(c)) for c in range(12))
+    back = BusFaults(outages=((0x40, 3.0, 3.5),))
+    r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=back)
+    assert r.result.release == "full-off" and not r.result.release_error and r.result.outage
+    assert all(math.isnan(r.pca.pulse_us(c)) for c in range(16))
+
+
+def test_the_oe_pin_releases_the_servos_when_the_bus_cannot(export):
+    """With a GPIO line on the board's OE pin, the outputs stay off until the chip runs, follow
+    it while walking, and go off at the release even when the board no longer answers on I2C."""
+    walk = rehearse(Controller.load(export), seed=0, seconds=1.0, start="stand", output_enable=True)
+    assert walk.result.release == "full-off, OE high" and walk.distance > 0.05 and not walk.result.failed
+    assert "servos released (full-off, OE high)" in walk.result.summary()
+    faults = BusFaults(outages=((0x40, 2.0, math.inf),))
+    r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults, output_enable=True)
+    assert r.result.outage and r.result.failed and not r.result.release_error
+    assert r.result.release == "OE high; full-off failed: Remote I/O error, 10 tries"
+    assert r.pca.oe_high and all(math.isnan(r.pca.pulse_us(c)) for c in range(16))  # every output off
+    assert "servos released (OE high; full-off failed" in r.result.summary()
 
 
 def test_a_rotated_mount_reads_the_same_and_a_wrong_one_is_refused(export):
@@ -333,6 +361,8 @@ def test_the_robot_commands_end_to_end(export, tmp_path, capsys):
         (["robot", "run", str(export), "--mount", "x,y,-z"], "mirror image"),
         (["robot", "replay", str(tmp_path / "none.npz"), str(export)], "missing log"),
         (["robot", "sim", str(export), "--i2c-errors", "1"], "'1' is not a chance from 0 to below 1"),
+        (["robot", "run", str(export), "--oe-pin", "4b"], "'4b' is not a GPIO line"),
+        (["robot", "run", str(export), "--feet", "17,27,22,23", "--oe-pin", "22"], "--oe-pin 22 is one of the --feet"),
     ):
         assert main(args) == 2, args
         lines = capsys.readouterr().err.strip().splitlines()

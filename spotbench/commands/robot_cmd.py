@@ -5,6 +5,7 @@ or smbus2 on the robot) is imported when a command runs, so that `spotbench --he
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 from spotbench.commands.options import chance, positive_float, positive_int
@@ -85,14 +86,24 @@ def _i2c_address(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _bus_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an I2C bus number (the N of /dev/i2c-N)")
-    return value
+def _hardware_number(what: str) -> Callable[[str], int]:
+    """An option's type: a whole number, 0 or more, naming a piece of hardware; else "'TEXT' is
+    not WHAT"."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = -1
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+        return value
+
+    return parse
+
+
+_bus_number = _hardware_number("an I2C bus number (the N of /dev/i2c-N)")
+_gpio_line = _hardware_number("a GPIO line (its BCM number, e.g. 4)")
 
 
 MOUNT_HELP = (
@@ -132,6 +143,12 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--log", type=Path, metavar="PATH", help="write every step to this .npz file")
     run.add_argument("--dry-run", action="store_true", help="read and print the sensors; drive no servo")
     run.add_argument("--feet", metavar="GPIO,GPIO,GPIO,GPIO", help="BCM GPIO lines of the FL, FR, BL, BR foot switches")
+    run.add_argument(
+        "--oe-pin",
+        type=_gpio_line,
+        metavar="GPIO",
+        help="BCM GPIO line wired to the PCA9685's OE pin: raised at the release, which then needs no I2C",
+    )
     _mount_option(run, recorded=True)
     run.set_defaults(func=_robot_run)
 
@@ -188,7 +205,9 @@ def _robot_run(args: argparse.Namespace) -> int:
     from spotbench.deploy.feet import GpioFeet, parse_lines
     from spotbench.deploy.i2c import open_bus
     from spotbench.deploy.level import resolve_mount
+    from spotbench.deploy.output_enable import GpioOutputEnable
     from spotbench.deploy.steplog import StepLog
+    from spotbench.errors import UsageError
 
     controller = Controller.load(args.export_dir)
     mount, level = resolve_mount(args.export_dir, args.mount)  # imu.json checked before any hardware is touched
@@ -202,10 +221,13 @@ def _robot_run(args: argparse.Namespace) -> int:
         level=None if level is None else level.rotation,
     )
     feet_lines = parse_lines(args.feet) if args.feet else None
+    if args.oe_pin is not None and args.oe_pin in (feet_lines or []):
+        raise UsageError(f"--oe-pin {args.oe_pin} is one of the --feet lines")
     if not args.dry_run:
         runtime.check_feet(controller, feet_lines is not None)  # before any hardware is touched
     bus = open_bus(args.bus)
     feet = GpioFeet(feet_lines) if feet_lines is not None else None
+    output_enable = GpioOutputEnable(args.oe_pin) if args.oe_pin is not None else None  # claimed high: outputs off
     log = StepLog(args.log)
     if args.dry_run:
         result = runtime.dry_run(bus, controller, options, MonotonicClock(), print, feet, log)
@@ -215,7 +237,7 @@ def _robot_run(args: argparse.Namespace) -> int:
             f"{result.overruns} overruns; no servo driven"
         )
         return 1 if result.failed else 0
-    result = runtime.run(bus, controller, options, MonotonicClock(), feet, log)
+    result = runtime.run(bus, controller, options, MonotonicClock(), feet, log, output_enable)
     print(result.summary())
     return 1 if result.failed else 0
 

@@ -55,7 +55,7 @@ class TiltFilter:
     """The complementary filter; `reset` from a reading at rest, then `update` once per step."""
 
     def __init__(self, dt: float, time_constant: float = TIME_CONSTANT_S) -> None:
-        self.dt = dt
+        self.dt, self.time_constant = dt, time_constant
         self.gain = dt / (time_constant + dt)
         self.up = np.array([0.0, 0.0, 1.0])
 
@@ -67,11 +67,14 @@ class TiltFilter:
         self.up = np.asarray(accel, dtype=float) / norm
         return self.roll_pitch
 
-    def update(self, gyro: np.ndarray, accel: np.ndarray) -> tuple[float, float]:
-        """Advance by one step of `dt` with body-frame rate (rad/s) and specific force (m/s^2)."""
+    def update(self, gyro: np.ndarray, accel: np.ndarray, steps: int = 1) -> tuple[float, float]:
+        """Advance by `steps` steps of `dt` (more than one after readings that failed) with
+        body-frame rate (rad/s) and specific force (m/s^2)."""
+        dt = self.dt * steps
+        gain = self.gain if steps == 1 else dt / (self.time_constant + dt)
         # A vector fixed in the world turns the other way in a body turning at w: du/dt = -w x u.
-        up = rotate(self.up, -np.asarray(gyro, dtype=float) * self.dt)
-        up = (1.0 - self.gain) * up + self.gain * np.asarray(accel, dtype=float) / GRAVITY
+        up = rotate(self.up, -np.asarray(gyro, dtype=float) * dt)
+        up = (1.0 - gain) * up + gain * np.asarray(accel, dtype=float) / GRAVITY
         self.up = up / np.linalg.norm(up)
         return self.roll_pitch
 

@@ -1,7 +1,6 @@
-"""Foot switches on the Raspberry Pi's GPIO header, through the libgpiod v2 Python bindings
-(`pip install gpiod`, imported only when switches are configured). Each switch connects its GPIO
-line to ground when the foot is down; the line's pull-up holds it high otherwise, so a closed
-switch reads active (active-low). Not run on a robot."""
+"""Foot switches on the Raspberry Pi's GPIO header (spotbench.deploy.gpio). Each switch connects
+its GPIO line to ground when the foot is down; the line's pull-up holds it high otherwise, so a
+closed switch reads active (active-low). Not run on a robot."""
 
 from __future__ import annotations
 
@@ -10,10 +9,8 @@ from typing import Protocol
 
 import numpy as np
 
+from spotbench.deploy.gpio import GPIO_CHIP, import_gpiod, request_lines
 from spotbench.errors import UsageError
-
-GPIO_CHIP = "/dev/gpiochip0"
-"""The header's GPIO controller on a Raspberry Pi 3/4 and, with current kernels, on a Pi 5."""
 
 
 class Feet(Protocol):
@@ -35,18 +32,11 @@ def parse_lines(text: str) -> list[int]:
 
 class GpioFeet:
     def __init__(self, lines: Sequence[int], chip: str = GPIO_CHIP) -> None:
-        try:
-            import gpiod
-            from gpiod.line import Bias, Direction, Value
-        except ModuleNotFoundError:
-            raise UsageError(
-                "the foot switches need the libgpiod v2 Python bindings, not installed here: pip install gpiod"
-            ) from None
+        gpiod = import_gpiod("the foot switches")
+        from gpiod.line import Bias, Direction, Value
+
         settings = gpiod.LineSettings(direction=Direction.INPUT, bias=Bias.PULL_UP, active_low=True)
-        try:
-            self._request = gpiod.request_lines(chip, consumer="spotbench", config={tuple(lines): settings})
-        except OSError as exc:
-            raise UsageError(f"cannot claim GPIO lines {list(lines)} on {chip}: {exc.strerror or exc}") from None
+        self._request = request_lines(gpiod, lines, settings, chip)
         self._lines, self._active = list(lines), Value.ACTIVE
 
     def read(self) -> np.ndarray:

@@ -33,16 +33,40 @@ TRANSFER_ATTEMPTS = 2
 """Tries of each of the loop's transfers before it counts as failed: a second try at once (a
 burst read or a channel write is well under 2 ms at 100 kHz) gets through most transient
 errors, which seldom strike twice in a row."""
-MAX_MISSED_TRANSFERS = 5
-"""Ticks in a row (100 ms at the 50 Hz control rate) that a chip may fail the loop's transfers,
-each after its TRANSFER_ATTEMPTS, and be ridden out. On a Raspberry Pi an I2C transfer fails now
-and then (errno 121 or 5: a servo's current spike on the ground, a weak pull-up), and dropping
-the robot for one would cost more than the failure does: a failed IMU read holds the last
-reading for a tick, as the stress suite's stuck readings hold every sensor for 100 ms
-(committed verdict study: a 2-10 % chance per step of such a hold cost the policies 4-7 % of
-their return), and a failed channel write holds that servo's last pulse, as a late command
-holds all of them. A chip silent for longer is an outage: the IMU's stops the walk (the
-sit-down needs no IMU); the PCA9685's (every channel failing) ends the run with the release."""
+MAX_SILENCE_S = 0.1
+"""How long (s) a chip may fail the loop's transfers, each after its TRANSFER_ATTEMPTS, and be
+ridden out, from the first failure with nothing through since: 5 ticks at the 50 Hz control
+rate, the 6th failing tick is an outage. On a Raspberry Pi an I2C transfer fails now and then
+(errno 121 or 5: a servo's current spike on the ground, a weak pull-up), and dropping the robot
+for one would cost more than the failure does: a failed IMU read holds the last reading for a
+tick, as the stress suite's stuck readings hold every sensor for 100 ms (committed verdict
+study: a 2-10 % chance per step of such a hold cost the policies 4-7 % of their return), and a
+failed channel write holds that servo's last pulse, as a late command holds all of them. Time,
+not a count, so that a bus whose transfers hang until the adapter's timeout is an outage at its
+first failure. Past it: a silent IMU stops the walk (the sit-down needs no IMU); a PCA9685
+channel silent that long ends the run with the release."""
+
+
+class Silence:
+    """How long a chip (or one of its channels) has been failing: `failed` at each failure,
+    `through` at each success."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+
+    def failed(self, due: float, now: float) -> bool:
+        """A failure of the attempt due at `due`, seen at `now`: whether the silence has lasted
+        MAX_SILENCE_S (an outage)."""
+        if self.since is None:
+            self.since = due
+        return self.lasted(now) >= MAX_SILENCE_S
+
+    def lasted(self, now: float) -> float:
+        """s of silence until `now` (0 while the chip answers)."""
+        return 0.0 if self.since is None else now - self.since
+
+    def through(self) -> None:
+        self.since = None
 
 
 class HardwareError(UsageError):

@@ -11,7 +11,7 @@ import numpy as np
 
 from spotbench.deploy.attitude import TiltFilter
 from spotbench.deploy.clock import Clock, sleep_for
-from spotbench.deploy.i2c import MAX_MISSED_TRANSFERS, HardwareError, I2CBus
+from spotbench.deploy.i2c import HardwareError, I2CBus, Silence
 from spotbench.deploy.mpu6050 import Mpu6050
 
 CALIBRATION_SAMPLES = 100
@@ -67,24 +67,25 @@ class BodyImu:
 
     def at_rest(self, clock: Clock, samples: int, during: str, advice: str) -> tuple[np.ndarray, np.ndarray]:
         """`samples` body-frame readings CALIBRATION_INTERVAL_S apart: (samples, 3) rates and
-        specific forces. A read that fails is tried again at the next interval, up to
-        MAX_MISSED_TRANSFERS in a row (spotbench.deploy.i2c). A gyro axis spreading more than
-        MAX_REST_SPREAD means the robot moved `during` the measurement, which is refused (one line
-        ending in `advice`)."""
+        specific forces. A read that fails is tried again at the next interval, for up to
+        MAX_SILENCE_S of failures in a row (spotbench.deploy.i2c). A gyro axis spreading more
+        than MAX_REST_SPREAD means the robot moved `during` the measurement, which is refused
+        (one line ending in `advice`)."""
         gyros: list[np.ndarray] = []
         accels: list[np.ndarray] = []
-        start, attempt, missed = clock.now(), 0, 0
+        start, attempt, silence = clock.now(), 0, Silence()
         while len(gyros) < samples:
-            clock.sleep_until(start + attempt * CALIBRATION_INTERVAL_S)
+            due = start + attempt * CALIBRATION_INTERVAL_S
+            clock.sleep_until(due)
             attempt += 1
             try:
                 raw, gyro, accel = self._body()
             except HardwareError as exc:
-                missed += 1
-                if missed > MAX_MISSED_TRANSFERS:
-                    raise HardwareError(f"{exc} during {during}, {missed} reads in a row") from None
+                if silence.failed(due, clock.now()):
+                    raise HardwareError(f"{exc} during {during}, for {silence.lasted(clock.now()):.2f} s") from None
                 continue
-            missed, self._last_raw = 0, raw
+            silence.through()
+            self._last_raw = raw
             gyros.append(gyro)
             accels.append(accel)
         spread = float(np.std(gyros, axis=0).max())
@@ -105,9 +106,10 @@ class BodyImu:
         self.rest = ImuReading(self._last_raw, np.zeros(3), accel, roll, pitch)
         return roll, pitch
 
-    def read(self) -> ImuReading:
-        """One burst, in the body frame, filtered."""
+    def read(self, steps: int = 1) -> ImuReading:
+        """One burst, in the body frame, filtered over `steps` control steps (more than one when
+        the reads before it failed)."""
         raw, gyro, accel = self._body()
         gyro = gyro - self.gyro_bias
-        roll, pitch = self.filter.update(gyro, accel)
+        roll, pitch = self.filter.update(gyro, accel, steps)
         return ImuReading(raw, gyro, accel, roll, pitch)

@@ -75,9 +75,14 @@ def setup_writes(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> l
     ]
 
 
+ABANDON_AFTER = 2
+"""Channels in a row whose writes fail before a frame's other writes are left for the next frame:
+a bus that hangs each transfer until its timeout then costs two transfers a frame, not twelve."""
+
+
 class FrameError(OSError):
-    """Channels of a frame whose writes failed (their outputs keep the last pulse); the errno
-    and message are the last failure's."""
+    """Channels of a frame not written (their outputs keep the last pulse); the errno and
+    message are the last failure's."""
 
     def __init__(self, channels: list[int], cause: OSError) -> None:
         super().__init__(cause.errno, cause.strerror or str(cause))
@@ -125,16 +130,24 @@ class Pca9685:
 
     def write(self, pulse_us: np.ndarray, channels: Sequence[int]) -> None:
         """One pulse width (µs) per channel, e.g. Controller.pulse_widths(q) and the
-        calibration's channels. A channel whose write fails keeps its last pulse; the others
-        are still written, and then FrameError names the channels that failed."""
-        failed, error = [], None
+        calibration's channels. A channel whose write fails keeps its last pulse and the others
+        are still written, unless ABANDON_AFTER channels in a row fail (the bus, not a glitch:
+        the rest are left as they are, counted failed); then FrameError names the channels not
+        written. A write cut off midway may have set some of the channel's four registers: its
+        pulse is wrong until a later frame writes it whole."""
+        failed: list[int] = []
+        error, in_a_row = None, 0
         for channel, off in zip(channels, pulse_counts(pulse_us, self.prescale, self.oscillator_hz).tolist()):
+            if in_a_row >= ABANDON_AFTER:
+                failed.append(int(channel))
+                continue
             register, data = channel_write(int(channel), off)
             try:
                 self.bus.write_i2c_block_data(self.address, register, data)
+                in_a_row = 0
             except OSError as exc:
                 failed.append(int(channel))
-                error = exc
+                error, in_a_row = exc, in_a_row + 1
         if error is not None:
             raise FrameError(failed, error)
 

@@ -12,15 +12,16 @@ attitude filter and the tilt check run from the first stand-up step.
 
 What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C) or
 SIGTERM; roll or pitch beyond the tilt at which the training ended an episode as a fall (the
-export's termination.max_tilt); the IMU silent for more than MAX_MISSED_TRANSFERS ticks in a
-row (spotbench.deploy.i2c; fewer are ridden out, the last reading held). Each of them sits the
-robot down first; a second signal during the sit-down releases the servos at once. A channel
-whose write fails holds its last pulse; the PCA9685 silent on every channel for more than
-MAX_MISSED_TRANSFERS frames in a row ends the run at once, since nothing can sit the robot
-down. Whatever else happens (an exception), the servos are released on the way out; a release
-that fails RELEASE_ATTEMPTS times is said in the summary, and the command exits non-zero.
-Every pulse sent is clipped to the calibration's limits (Calibration.pulse_widths) before it
-reaches the chip.
+export's termination.max_tilt); the IMU silent for MAX_SILENCE_S (spotbench.deploy.i2c: a read
+failing twice before that holds the last reading for the tick, the tilt check included). Each of
+them sits the robot down first; a second signal during the sit-down releases the servos at
+once. A channel whose write fails holds its last pulse; one silent for MAX_SILENCE_S ends the
+run at once, since the sit-down could not be trusted. Whatever else happens (an exception), the
+servos are released on the way out: OE raised where the board's OE pin is wired
+(spotbench.deploy.output_enable; it needs no I2C), and the full-off write, tried RELEASE_ATTEMPTS
+times RELEASE_INTERVAL_S apart; a release that got through neither way is said in the summary,
+and the command exits non-zero. Every pulse sent is clipped to the calibration's limits
+(Calibration.pulse_widths) before it reaches the chip.
 
 The same function drives the simulator in the rehearsal (spotbench.evaluate.rehearsal), through
 an emulated bus and the simulator's clock: nothing here knows which.
@@ -44,10 +45,11 @@ from spotbench.deploy.bundle import LEVEL_FILE, SPEC_FILE, ExportError, read_jso
 from spotbench.deploy.clock import Clock, sleep_for
 from spotbench.deploy.controller import Controller
 from spotbench.deploy.feet import Feet
-from spotbench.deploy.i2c import MAX_MISSED_TRANSFERS, HardwareError, I2CBus, RetryingBus
+from spotbench.deploy.i2c import HardwareError, I2CBus, RetryingBus, Silence
 from spotbench.deploy.imu import BodyImu, ImuReading
 from spotbench.deploy.level import rotation_angle
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
+from spotbench.deploy.output_enable import OutputEnable
 from spotbench.deploy.pca9685 import DEFAULT_ADDRESS as PCA_ADDRESS
 from spotbench.deploy.pca9685 import Pca9685
 from spotbench.deploy.schedule import Schedule, Tick
@@ -56,9 +58,11 @@ from spotbench.errors import UsageError
 
 DRY_RUN_PRINT_S = 0.5
 """--dry-run prints the sensors twice a second."""
-RELEASE_ATTEMPTS = 3
-"""Tries of the full-off write before the run says the servos may still hold: the release is
-the one write that must get through."""
+RELEASE_ATTEMPTS = 10
+RELEASE_INTERVAL_S = 0.1
+"""Tries of the full-off write, this far apart (about 1 s in all), before the run says the
+servos may still hold: the release is the one write that must get through, and a bus that has
+just gone silent may come back (a brown-out, a reset chip)."""
 
 
 def termination_tilt(controller: Controller, override: float | None = None, export_dir: Path | None = None) -> float:
@@ -125,8 +129,12 @@ class RunResult:
     held: int = 0
     missed: int = 0
     released: bool = False
+    release: str = ""
+    """How the servos were released: "full-off", "full-off, OE high", or "OE high" after the
+    full-off write failed (_release)."""
     release_error: str = ""
-    """Why the full-off write failed RELEASE_ATTEMPTS times; empty when it got through."""
+    """Why no release got through (the full-off write failed RELEASE_ATTEMPTS times, and OE was
+    not wired or could not be set); empty when one did."""
     retries: int = 0
     """Block transfers that needed their second try (spotbench.deploy.i2c.RetryingBus)."""
     imu_misses: int = 0
@@ -134,7 +142,7 @@ class RunResult:
     write_misses: int = 0
     """Ticks whose frame of pulse writes failed on some channel (those held the last pulse)."""
     outage: bool = False
-    """A chip stayed silent past MAX_MISSED_TRANSFERS and ended the walk."""
+    """A chip stayed silent for MAX_SILENCE_S and ended the walk."""
     log: StepLog = field(default_factory=StepLog)
 
     @property
@@ -149,7 +157,7 @@ class RunResult:
         if self.release_error:
             servos = f"THE RELEASE FAILED ({self.release_error}): the servos may still hold, cut their power"
         else:
-            servos = "servos released (full-off)" if self.released else "no servo was driven"
+            servos = f"servos released ({self.release})" if self.released else "no servo was driven"
         return (
             f"stopped: {self.reason}; {servos}; {self.steps} steps ({self.walk_steps} walking), "
             f"{self.overruns} overruns, {self.held} held, {self.missed} missed; I2C: {self.retries} transfers "
@@ -240,31 +248,37 @@ class _Robot:
         self.pulses = controller.pulse_widths(self.rest)
         self.walk_limit = None if options.seconds is None else int(round(options.seconds / self.dt))
         self.channels = [int(channel) for channel in controller.calibration.channels]
-        self.silent_frames = 0
+        self.silences = [Silence() for _ in self.channels]
         self.board_silent = False
-        """The PCA9685 failed every channel for more than MAX_MISSED_TRANSFERS frames in a row."""
+        """A channel has been silent for MAX_SILENCE_S: the run ends at once."""
 
-    def send(self, q: np.ndarray) -> bool:
-        """Write q's pulses; False when some channel's write failed (that channel keeps its last
-        pulse: `pulses` is what the chip has). A board silent on every channel for more than
-        MAX_MISSED_TRANSFERS frames in a row sets `board_silent` and the reason."""
+    def send(self, q: np.ndarray, due: float, now: float) -> bool:
+        """Write q's pulses for the tick due at `due`; False when some channel's write failed (it
+        keeps its last pulse: `pulses` and `sent` say what the chip has). A channel silent for
+        MAX_SILENCE_S sets `board_silent` and the reason."""
         pulses = self.controller.pulse_widths(q)
         try:
             self.pca.write(pulses, self.channels)
         except OSError as exc:  # FrameError: the other channels were written
             kept = np.isin(self.channels, getattr(exc, "channels", self.channels))
-            self.pulses = np.where(kept, self.pulses, pulses)
-            self.silent_frames = self.silent_frames + 1 if kept.all() else 0
+            self.pulses, self.sent = np.where(kept, self.pulses, pulses), np.where(kept, self.sent, q)
             self.result.write_misses += 1
-            if self.silent_frames > MAX_MISSED_TRANSFERS:
-                silent = (
-                    f"the PCA9685 at 0x{self.options.pca_address:02x} stopped answering ({exc.strerror or exc}) "
-                    f"for {self.silent_frames} frames in a row: no sit-down possible"
+            silent = [ch for ch, k, s in zip(self.channels, kept, self.silences) if k and s.failed(due, now)]
+            for s, k in zip(self.silences, kept):
+                if not k:
+                    s.through()
+            if silent:
+                which = "stopped answering" if kept.all() else f"failed channels {silent}"
+                text = (
+                    f"the PCA9685 at 0x{self.options.pca_address:02x} {which} ({exc.strerror or exc}) "
+                    f"for {max(s.lasted(now) for s in self.silences):.2f} s: no sit-down possible"
                 )
-                self.result.reason = f"{self.result.reason}; {silent}" if self.result.reason else silent
+                self.result.reason = f"{self.result.reason}; {text}" if self.result.reason else text
                 self.result.outage = self.board_silent = True
             return False
-        self.pulses, self.sent, self.silent_frames = pulses, q, 0
+        for s in self.silences:
+            s.through()
+        self.pulses, self.sent = pulses, q
         return True
 
     def stop(self, reason: str, fell: bool = False) -> None:
@@ -314,9 +328,11 @@ def run(
     clock: Clock,
     feet: Feet | None = None,
     log: StepLog | None = None,
+    output_enable: OutputEnable | None = None,
 ) -> RunResult:
     """Stand up, walk, sit down, release (module docstring). Hardware faults found before any
-    servo moved raise HardwareError; once the servos are driven, the run ends released."""
+    servo moved raise HardwareError; once the servos are driven, the run ends released.
+    `output_enable` is the board's OE pin where it is wired: held high until the chip runs."""
     check_feet(controller, feet is not None)
     result = RunResult("", log=log if log is not None else StepLog())
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
@@ -335,13 +351,15 @@ def run(
             )
             result.released = True  # from here on the servos are driven, and released at the end
             pca.start(sleep=lambda s: sleep_for(clock, s))
+            if output_enable is not None:
+                output_enable.enable()
             _loop(robot, imu, feet, clock, signals)
         except BaseException as exc:  # Ctrl-C outside the main thread, a chip that stopped answering
             result.reason = result.reason or f"{type(exc).__name__}: {exc}"
             raise
         finally:
             if result.released:
-                _release(pca, result)
+                _release(pca, output_enable, clock, result)
             result.retries = retrying.retries
             result.log.meta.update(
                 reason=result.reason,
@@ -354,55 +372,81 @@ def run(
     return result
 
 
-def _release(pca: Pca9685, result: RunResult) -> None:
-    """Full-off, tried RELEASE_ATTEMPTS times; what failed goes into `result`, never raised, so
-    that the log is saved and an exception on its way out is not replaced."""
+def _release(pca: Pca9685, output_enable: OutputEnable | None, clock: Clock, result: RunResult) -> None:
+    """OE high where it is wired (it needs no I2C), then the full-off write, tried
+    RELEASE_ATTEMPTS times RELEASE_INTERVAL_S apart; how it went goes into `result`, nothing is
+    raised, so that the log is saved and an exception on its way out is not replaced."""
+    full_off = oe = ""  # what failed, of each
+    if output_enable is not None:
+        try:
+            output_enable.disable()
+        except OSError as exc:
+            oe = f"OE pin failed: {exc.strerror or exc}"
     for attempt in range(1, RELEASE_ATTEMPTS + 1):
         try:
             pca.release()
-            return
+            break
         except OSError as exc:
             if attempt == RELEASE_ATTEMPTS:
-                result.release_error = f"{exc.strerror or exc}, {RELEASE_ATTEMPTS} tries"
+                full_off = f"full-off failed: {exc.strerror or exc}, {RELEASE_ATTEMPTS} tries"
+            else:
+                sleep_for(clock, RELEASE_INTERVAL_S)
+    if not full_off:
+        result.release = "full-off" if output_enable is None else f"full-off; {oe}" if oe else "full-off, OE high"
+    elif output_enable is not None and not oe:
+        result.release = f"OE high; {full_off}"
+    else:
+        result.release_error = "; ".join(filter(None, [oe, full_off]))
 
 
 class _HeldImu:
     """The calibrated IMU as the loop reads it: a failed read holds the last reading (at first,
-    the calibration's at rest), up to MAX_MISSED_TRANSFERS ticks in a row; past that, `silent`
-    says why the walk must stop."""
+    the calibration's at rest) until the IMU has been silent for MAX_SILENCE_S; then `silent`
+    says why the walk must stop, and it is read no more (a hanging bus would cost each tick its
+    timeout). The read after failed ones moves the filter on over the ticks it missed."""
 
-    def __init__(self, imu: BodyImu, result: RunResult) -> None:
+    def __init__(self, imu: BodyImu, clock: Clock, result: RunResult) -> None:
         assert imu.rest is not None, "the IMU is read only after its calibration"
-        self.imu, self.result = imu, result
+        self.imu, self.clock, self.result = imu, clock, result
         self.last: ImuReading = imu.rest
         self.missed = 0
+        self.silence = Silence()
         self.silent = ""
 
-    def read(self) -> tuple[ImuReading, bool]:
-        """This tick's reading, and whether it is the last one held."""
+    def read(self, due: float) -> tuple[ImuReading, bool]:
+        """The reading of the tick due at `due`, and whether it is the last one held."""
+        if self.silent:
+            return self.last, True
         try:
-            self.last, self.missed = self.imu.read(), 0
-            return self.last, False
+            self.last = self.imu.read(steps=self.missed + 1)
         except HardwareError as exc:
             self.missed += 1
             self.result.imu_misses += 1
-            if self.missed > MAX_MISSED_TRANSFERS and not self.silent:
-                self.silent = f"{exc} for {self.missed} ticks in a row"
+            now = self.clock.now()
+            if self.silence.failed(due, now):
+                self.silent = f"{exc} for {self.silence.lasted(now):.2f} s"
                 self.result.outage = True
             return self.last, True
+        self.missed = 0
+        self.silence.through()
+        return self.last, False
 
 
 def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals: StopSignals) -> None:
     result, controller = robot.result, robot.controller
     schedule = Schedule(clock, controller.control_dt)
     seen = 0
-    sensors = _HeldImu(imu, result)
+    sensors = _HeldImu(imu, clock, result)
     while True:
         tick = schedule.wait()
-        reading, imu_held = sensors.read()
+        was_silent = bool(sensors.silent)
+        reading, imu_held = sensors.read(tick.deadline)
         contacts = feet.read() if feet is not None else None
-        if sensors.silent and robot.phase != SIT:
-            robot.stop(sensors.silent)
+        if sensors.silent and not was_silent:
+            if robot.phase == SIT:
+                result.reason += f"; {sensors.silent} during the sit-down"
+            else:
+                robot.stop(sensors.silent)
         if len(signals.received) > seen:
             seen = len(signals.received)
             name = _describe_signal(signals.received[-1])
@@ -418,7 +462,7 @@ def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals:
         row["phase"] = robot.phase
         row.update(compute=clock.now() - tick.woke, lateness=clock.now() - tick.deadline)
         held = schedule.late(tick)
-        write_failed = False if held else not robot.send(q)
+        write_failed = False if held else not robot.send(q, tick.deadline, clock.now())
         schedule.finish(tick)
         row.update(targets=q, pulses=robot.pulses, held=held, write_failed=write_failed, busy=clock.now() - tick.woke)
         result.log.append(**row)
@@ -439,7 +483,8 @@ def dry_run(
     log: StepLog | None = None,
 ) -> RunResult:
     """The sensors, read and printed at the control rate's schedule, no servo driven: the
-    PCA9685 is only looked for. Ends after --seconds or at a signal."""
+    PCA9685 is only looked for. Ends after --seconds, at a signal, or when the IMU has been
+    silent for MAX_SILENCE_S (a read failing twice before that holds the last reading)."""
     result = RunResult("", log=log if log is not None else StepLog())
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
     retrying = RetryingBus(bus)
@@ -459,11 +504,11 @@ def dry_run(
             )
             result.log.meta.update(control_dt=controller.control_dt, gyro_bias=imu.gyro_bias, **_level_meta(options))
             schedule = Schedule(clock, controller.control_dt)
-            sensors = _HeldImu(imu, result)
+            sensors = _HeldImu(imu, clock, result)
             limit = None if options.seconds is None else int(round(options.seconds / controller.control_dt))
             while not signals.received and not sensors.silent and (limit is None or result.steps < limit):
                 tick = schedule.wait()
-                reading, imu_held = sensors.read()
+                reading, imu_held = sensors.read(tick.deadline)
                 contacts = feet.read() if feet is not None else None
                 row = _row(tick, schedule.start, DRY_RUN, reading, contacts)
                 row.update(compute=clock.now() - tick.woke, imu_held=imu_held)

@@ -179,6 +179,9 @@ class EmulatedPca9685(Device):
         for channel in range(16):
             self.registers[pca.LED0_ON_L + 4 * channel + 3] = pca.FULL  # every output full-off
         self.registers[pca.ALL_LED_OFF_H] = pca.FULL
+        self.oe_high = False
+        """The OE pin (active low) high: outputs disabled, as MODE2's OUTNE bits say (datasheet
+        7.3.2): low for 00, as the driver sets them."""
 
     @property
     def asleep(self) -> bool:
@@ -208,15 +211,33 @@ class EmulatedPca9685(Device):
         return self.oscillator_hz / (pca.COUNTS * (self.registers[pca.PRE_SCALE] + 1))
 
     def pulse_us(self, channel: int) -> float:
-        """The channel's pulse width (µs): nan when the output is off (full-off, or the chip
-        asleep), inf when it is full-on (no servo pulse at all)."""
+        """The channel's pulse width (µs): nan when the output is off (full-off, the chip asleep,
+        or OE high with OUTNE 00 or 1x: low or high-impedance), inf when it is full-on or OE
+        high with OUTNE 01 (high: no servo pulse at all)."""
         on_l, on_h, off_l, off_h = self.registers[pca.LED0_ON_L + 4 * channel : pca.LED0_ON_L + 4 * channel + 4]
+        if self.oe_high:
+            return math.inf if self.registers[pca.MODE2] & 0x03 == 0x01 else math.nan
         if self.asleep or off_h & pca.FULL:
             return math.nan
         if on_h & pca.FULL:
             return math.inf
         counts = ((off_h & 0x0F) << 8 | off_l) - ((on_h & 0x0F) << 8 | on_l)
         return (counts % pca.COUNTS) * (self.registers[pca.PRE_SCALE] + 1) / self.oscillator_hz * 1e6
+
+
+class EmulatedOutputEnable:
+    """The GPIO line wired to the emulated PCA9685's OE pin (spotbench.deploy.output_enable):
+    claimed high, as GpioOutputEnable claims it."""
+
+    def __init__(self, chip: EmulatedPca9685) -> None:
+        self.chip = chip
+        chip.oe_high = True
+
+    def enable(self) -> None:
+        self.chip.oe_high = False
+
+    def disable(self) -> None:
+        self.chip.oe_high = True
 
 
 class EmulatedMpu6050(Device):
@@ -461,6 +482,7 @@ def rehearse(
     dry_run: bool = False,
     settle: float = 0.0,
     faults: BusFaults | None = None,
+    output_enable: bool = False,
 ) -> Rehearsal:
     """One run of `robot run` on the simulated robot. `start` "rest": spawned crouched in the
     rest pose, it stands up; "stand": spawned standing as every training episode starts (the
@@ -470,7 +492,8 @@ def rehearse(
     rotation the loop applies after `mount` (RunOptions.level: an imu.json's); `dry_run` runs
     `robot run --dry-run` instead, for `seconds`, its printed lines in Rehearsal.lines; `settle`
     s pass after the spawn before the command starts (the robot set down, then started);
-    `faults` makes I2C transfers fail (BusFaults)."""
+    `faults` makes I2C transfers fail (BusFaults); `output_enable` wires a GPIO line to the
+    board's OE pin (`robot run --oe-pin`)."""
     mount = np.eye(3) if mount is None else mount
     with _rig(
         controller,
@@ -502,7 +525,8 @@ def rehearse(
         if dry_run:
             result = run_dry(rig.bus, controller, options, rig.clock, lines.append, feet, log)
         else:
-            result = run(rig.bus, controller, options, rig.clock, feet, log)
+            oe = EmulatedOutputEnable(rig.pca) if output_enable else None
+            result = run(rig.bus, controller, options, rig.clock, feet, log, oe)
         outcome = _outcome(result, log, rig.pca, rig.robot)
         outcome.lines = lines
         return outcome
