@@ -290,10 +290,12 @@ def test_pca9685_register_bytes_follow_the_datasheet():
     bus = _RecordingBus()
     chip = pca9685.Pca9685(bus, address=0x40)
     chip.start()
-    # MODE1 SLEEP (0x10) set before PRE_SCALE (0xFE) is written, which only works asleep; then awake
-    # with auto-increment (0x20), and after the oscillator's 500 us, RESTART (0x80)
+    # MODE1 SLEEP (0x10) set before PRE_SCALE (0xFE) is written, which only works asleep, and every
+    # output full-off (ALL_LED_OFF_H, 0xFD) so that no earlier pulse comes back; then awake with
+    # auto-increment (0x20), and after the oscillator's 500 us, RESTART (0x80)
     assert bus.writes == [
         (0x40, 0x00, [0x11]),
+        (0x40, 0xFD, [0x10]),
         (0x40, 0xFE, [0x79]),
         (0x40, 0x01, [0x04]),
         (0x40, 0x00, [0x21]),

@@ -5,6 +5,7 @@ and values are checked, though not the kernel's answer to them."""
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import sys
 import types
@@ -23,7 +24,7 @@ class _Request:
         self.values: dict[int, object] = {}
         for lines, settings in config.items():
             for line in lines:
-                self.values[line] = settings.kwargs.get("output_value")
+                self.values[line] = settings.output_value
 
     def set_value(self, line: int, value: object) -> None:
         assert line in self.values, "a line that was not requested"
@@ -45,9 +46,20 @@ def gpiod(monkeypatch):
     module.line = line
     module.requests = []
 
-    class LineSettings:
-        def __init__(self, **kwargs) -> None:
-            self.kwargs = kwargs
+    @dataclasses.dataclass
+    class LineSettings:  # the fields of gpiod v2's LineSettings: an unknown keyword is a TypeError
+        direction: object = None
+        edge_detection: object = None
+        bias: object = None
+        drive: object = None
+        active_low: bool = False
+        debounce_period: object = None
+        event_clock: object = None
+        output_value: object = None
+
+        @property
+        def kwargs(self) -> dict:
+            return {k: v for k, v in dataclasses.asdict(self).items() if v not in (None, False)}
 
     def request_lines(chip: str, consumer: str, config: dict) -> _Request:
         if any(99 in lines for lines in config):

@@ -29,6 +29,7 @@ from spotbench.evaluate.rehearsal import (
     BusFaults,
     EmulatedBus,
     EmulatedMpu6050,
+    EmulatedOutputEnable,
     EmulatedPca9685,
     SimClock,
     SimulatedFeet,
@@ -94,9 +95,12 @@ def test_the_emulated_pca9685_decodes_the_drivers_writes_as_the_datasheet_says()
     assert chip.registers[pca9685.PRE_SCALE] == 0x1E  # PRE_SCALE is blocked while awake
     bus.write_i2c_block_data(0x40, 0x06, [0, 0, 0x33, 0x01])  # without AI every byte lands in 0x06
     assert list(chip.registers[0x06:0x0A]) == [0x01, 0, 0, pca9685.FULL]
+    chip.registers[0x06 + 4 * 5 : 0x06 + 4 * 5 + 4] = bytes([0, 0, 0x33, 0x01])  # a pulse a killed run left
+    assert 0 < chip.pulse_us(5) < math.inf
     driver = Pca9685(bus)
     driver.start(sleep=lambda s: None)
     assert chip.frequency_hz == pytest.approx(50.0, abs=0.05) and chip.registers[pca9685.MODE1] & pca9685.RESTART == 0
+    assert all(math.isnan(chip.pulse_us(ch)) for ch in range(16))  # it does not come back with the restart
     wanted = np.array([500.0, 1500.0, 2500.0])
     driver.write(wanted, [0, 1, 15])
     counts = (0x79 + 1) / pca9685.OSCILLATOR_HZ * 1e6  # one count, 4.88 us
@@ -266,10 +270,10 @@ def test_failed_transfers_on_a_noisy_bus_are_ridden_out(export, tmp_path):
     for column in ("raw", "attitude"):
         assert np.array_equal(log.column(column)[i], log.column(column)[i - 1]), column  # the last reading stands
     commanded = np.array([controller.pulse_widths(q) for q in log.column("targets")])
-    pulses, late = log.column("pulses"), log.column("held")
-    assert np.array_equal(pulses[~failed & ~late], commanded[~failed & ~late])  # a good frame: all of it
-    stale = (pulses != commanded)[failed]  # a failed frame: the channels that failed hold their last pulse
-    assert stale.any(axis=1).all() and stale.sum() < 3 * len(stale)
+    pulses, i = log.column("pulses"), np.flatnonzero(failed)
+    stale = pulses[i] != commanded[i]  # a failed frame: its failed channels hold the pulse before
+    assert stale.any(axis=1).all() and stale.sum() < 3 * len(i)
+    assert np.array_equal(pulses[i][stale], pulses[i - 1][stale])
     assert np.isnan(noisy.attitude_error[held]).all() and not np.isnan(noisy.attitude_error[~held]).any()
     assert abs(noisy.distance - clean.distance) < 0.1 * clean.distance, (noisy.distance, clean.distance)
     assert replay(read_log(tmp_path / "noisy.npz"), controller).agrees  # held readings: what the policy saw
@@ -310,7 +314,7 @@ def test_a_servo_board_outage_ends_the_run_and_says_the_release_failed(export):
     r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults)
     res = r.result
     assert res.reason == "the PCA9685 at 0x40 stopped answering (Remote I/O error) for 0.10 s: no sit-down possible"
-    assert res.release_error == "full-off failed: Remote I/O error, 10 tries" and "THE RELEASE FAILED" in res.summary()
+    assert res.release_error == "full-off: Remote I/O error, 10 tries" and "THE RELEASE FAILED" in res.summary()
     assert res.failed and not any(math.isnan(r.pca.pulse_us(c)) for c in range(12))  # still pulsing
     time = res.log.column("time") + _loop_start(r)
     assert 4 <= res.log.column("write_failed")[time < 2.5].sum() <= 5 and 3.09 < time[-1] < 3.13  # the 6th
@@ -320,18 +324,51 @@ def test_a_servo_board_outage_ends_the_run_and_says_the_release_failed(export):
     assert all(math.isnan(r.pca.pulse_us(c)) for c in range(16))
 
 
-def test_the_oe_pin_releases_the_servos_when_the_bus_cannot(export):
-    """With a GPIO line on the board's OE pin, the outputs stay off until the chip runs, follow
-    it while walking, and go off at the release even when the board no longer answers on I2C."""
+def test_the_oe_pin_cuts_the_pulses_at_the_release_even_when_the_bus_cannot(export, monkeypatch):
+    """With a GPIO line on the board's OE pin, the outputs follow the chip while walking, and OE
+    goes high at the release. When the board no longer answers on I2C, OE still turns every
+    output off, but the release counts as failed (OE holds only while the command runs); an OE
+    line that fails is said too, and fails the command, though the full-off write got through."""
     walk = rehearse(Controller.load(export), seed=0, seconds=1.0, start="stand", output_enable=True)
     assert walk.result.release == "full-off, OE high" and walk.distance > 0.05 and not walk.result.failed
-    assert "servos released (full-off, OE high)" in walk.result.summary()
+    assert "servos released (full-off, OE high)" in walk.result.summary() and walk.pca.oe_high
     faults = BusFaults(outages=((0x40, 2.0, math.inf),))
     r = rehearse(Controller.load(export), seed=0, seconds=None, start="stand", faults=faults, output_enable=True)
-    assert r.result.outage and r.result.failed and not r.result.release_error
-    assert r.result.release == "OE high; full-off failed: Remote I/O error, 10 tries"
+    assert r.result.outage and r.result.failed and "THE RELEASE FAILED" in r.result.summary()
+    assert r.result.release_error.endswith("10 tries; OE is high, but only until this command exits")
     assert r.pca.oe_high and all(math.isnan(r.pca.pulse_us(c)) for c in range(16))  # every output off
-    assert "servos released (OE high; full-off failed" in r.result.summary()
+
+    def broken(self) -> None:
+        raise RuntimeError("the line was released")  # gpiod's errors are not OSErrors
+
+    monkeypatch.setattr(EmulatedOutputEnable, "disable", broken)
+    r = rehearse(Controller.load(export), seed=0, seconds=1.0, start="stand", output_enable=True)
+    assert r.result.release == "full-off" and r.result.oe_error == "RuntimeError: the line was released"
+    assert r.result.failed and "THE OE PIN FAILED" in r.result.summary()
+    assert all(math.isnan(r.pca.pulse_us(c)) for c in range(16))  # the full-off write still went out
+
+
+def test_a_frame_writes_every_channel_it_can_and_abandons_a_hanging_bus():
+    """Pca9685.write against the emulated chip, transfers failing as planned: a failed channel
+    keeps its pulse on the chip while the others get theirs; two failing in a row leave the rest
+    of the frame for the next one; FrameError names what was not written."""
+    chip = EmulatedPca9685()
+    bus = EmulatedBus({0x40: chip})
+    driver = Pca9685(bus)
+    driver.start(sleep=lambda s: None)
+    channels = list(range(6))
+    driver.write(np.full(6, 1000.0), channels)
+    plan = iter([False, True, False, False, False, False])  # channel 1 fails
+    bus._fails = lambda address, block: next(plan)
+    with pytest.raises(pca9685.FrameError) as one:
+        driver.write(np.full(6, 2000.0), channels)
+    assert one.value.channels == [1] and one.value.errno == 121
+    assert [round(chip.pulse_us(c)) for c in channels] == [2001, 1000, 2001, 2001, 2001, 2001]
+    plan = iter([False, True, True])  # channels 1 and 2 fail: the bus, not a glitch
+    with pytest.raises(pca9685.FrameError) as two:
+        driver.write(np.full(6, 1500.0), channels)
+    assert two.value.channels == [1, 2, 3, 4, 5]  # only channel 0 written
+    assert [round(chip.pulse_us(c)) for c in channels] == [1498, 1000, 2001, 2001, 2001, 2001]
 
 
 def test_a_rotated_mount_reads_the_same_and_a_wrong_one_is_refused(export):

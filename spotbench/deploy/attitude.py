@@ -67,11 +67,11 @@ class TiltFilter:
         self.up = np.asarray(accel, dtype=float) / norm
         return self.roll_pitch
 
-    def update(self, gyro: np.ndarray, accel: np.ndarray, steps: int = 1) -> tuple[float, float]:
-        """Advance by `steps` steps of `dt` (more than one after readings that failed) with
-        body-frame rate (rad/s) and specific force (m/s^2)."""
-        dt = self.dt * steps
-        gain = self.gain if steps == 1 else dt / (self.time_constant + dt)
+    def update(self, gyro: np.ndarray, accel: np.ndarray, elapsed: float | None = None) -> tuple[float, float]:
+        """Advance by `elapsed` s (default: one step of `dt`; more after readings that failed)
+        with body-frame rate (rad/s) and specific force (m/s^2)."""
+        dt = self.dt if elapsed is None else elapsed
+        gain = self.gain if elapsed is None else dt / (self.time_constant + dt)
         # A vector fixed in the world turns the other way in a body turning at w: du/dt = -w x u.
         up = rotate(self.up, -np.asarray(gyro, dtype=float) * dt)
         up = (1.0 - gain) * up + gain * np.asarray(accel, dtype=float) / GRAVITY

@@ -8,6 +8,8 @@ rehearsal, spotbench.evaluate.rehearsal, which passes its own bus) runs with num
 
 from __future__ import annotations
 
+import errno
+import fcntl
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
 
@@ -32,7 +34,14 @@ class I2CBus(Protocol):
 TRANSFER_ATTEMPTS = 2
 """Tries of each of the loop's transfers before it counts as failed: a second try at once (a
 burst read or a channel write is well under 2 ms at 100 kHz) gets through most transient
-errors, which seldom strike twice in a row."""
+errors, which seldom strike twice in a row. A transfer that timed out is not tried again: the
+bus is hanging, and a second wait would only hold the servos longer without control."""
+BUS_TIMEOUT_S = 0.05
+"""What `open_bus` sets the adapter's transfer timeout to (the I2C_TIMEOUT ioctl; the kernel's
+default on a Raspberry Pi is about 1 s): a transfer takes under 2 ms, so a bus that hangs is
+known within 50 ms rather than after the servos held their pose for seconds."""
+I2C_TIMEOUT = 0x0702
+"""linux/i2c-dev.h: set the adapter's timeout, in units of 10 ms."""
 MAX_SILENCE_S = 0.1
 """How long (s) a chip may fail the loop's transfers, each after its TRANSFER_ATTEMPTS, and be
 ridden out, from the first failure with nothing through since: 5 ticks at the 50 Hz control
@@ -76,9 +85,10 @@ class HardwareError(UsageError):
 
 class RetryingBus:
     """A bus whose block transfers (the loop's kind: the IMU's bursts, the servo channels' writes)
-    are tried again at once when they fail, TRANSFER_ATTEMPTS tries in all, the last try's error
-    raised; `retries` counts the second tries that were needed (a noisy bus shows there first).
-    Byte transfers (the chips' set-up) are passed through: a set-up that fails is refused whole."""
+    are tried again at once when they fail (not when they timed out), TRANSFER_ATTEMPTS tries in
+    all, the last try's error raised; `retries` counts the second tries that were needed (a noisy
+    bus shows there first). Byte transfers (the chips' set-up) are passed through: a set-up that
+    fails is refused whole."""
 
     def __init__(self, bus: I2CBus) -> None:
         self.bus = bus
@@ -88,8 +98,8 @@ class RetryingBus:
         for attempt in range(1, TRANSFER_ATTEMPTS + 1):
             try:
                 return transfer(*args)
-            except OSError:
-                if attempt == TRANSFER_ATTEMPTS:
+            except OSError as exc:
+                if attempt == TRANSFER_ATTEMPTS or exc.errno == errno.ETIMEDOUT:
                     raise
                 self.retries += 1
         raise AssertionError("unreachable")
@@ -114,7 +124,7 @@ def open_bus(number: int) -> I2CBus:
     except ImportError:
         raise ModuleNotFoundError("the I2C bus needs smbus2: pip install 'spotbench[robot]'", name="smbus2") from None
     try:
-        bus: I2CBus = SMBus(number)
+        opened = SMBus(number)
     except FileNotFoundError:
         raise HardwareError(
             f"no I2C bus /dev/i2c-{number}: enable I2C (raspi-config, Interface Options) or pass --bus"
@@ -123,6 +133,12 @@ def open_bus(number: int) -> I2CBus:
         raise HardwareError(
             f"no permission to open /dev/i2c-{number}: add your user to the i2c group (sudo adduser $USER i2c)"
         ) from None
+    try:
+        if opened.fd is not None:
+            fcntl.ioctl(opened.fd, I2C_TIMEOUT, round(BUS_TIMEOUT_S / 0.01))
+    except OSError:
+        pass  # an adapter that keeps its own timeout: transfers still end, later
+    bus: I2CBus = opened
     return bus
 
 

@@ -106,10 +106,10 @@ class BodyImu:
         self.rest = ImuReading(self._last_raw, np.zeros(3), accel, roll, pitch)
         return roll, pitch
 
-    def read(self, steps: int = 1) -> ImuReading:
-        """One burst, in the body frame, filtered over `steps` control steps (more than one when
-        the reads before it failed)."""
+    def read(self, elapsed: float | None = None) -> ImuReading:
+        """One burst, in the body frame, the filter moved on by `elapsed` s (default: one control
+        step; more when reads before it failed)."""
         raw, gyro, accel = self._body()
         gyro = gyro - self.gyro_bias
-        roll, pitch = self.filter.update(gyro, accel, steps)
+        roll, pitch = self.filter.update(gyro, accel, elapsed)
         return ImuReading(raw, gyro, accel, roll, pitch)

@@ -62,11 +62,13 @@ def channel_write(channel: int, off: int, on: int = 0) -> tuple[int, list[int]]:
 
 def setup_writes(frequency_hz: float, oscillator_hz: float = OSCILLATOR_HZ) -> list[list[tuple[int, int]]]:
     """Register writes (register, byte) that set the frame rate and start the outputs, in groups
-    to be separated by the oscillator's start-up time: sleep, set PRE_SCALE, totem-pole outputs,
-    wake with auto-increment; then, 500 µs later, restart the PWM channels."""
+    to be separated by the oscillator's start-up time: sleep, every output full-off (so that the
+    pulses a killed run left in the registers do not come back with the restart), set PRE_SCALE,
+    totem-pole outputs, wake with auto-increment; then, 500 µs later, restart the PWM channels."""
     return [
         [
             (MODE1, SLEEP | ALLCALL),
+            (ALL_LED_OFF_H, FULL),
             (PRE_SCALE, prescale(frequency_hz, oscillator_hz)),
             (MODE2, OUTDRV),
             (MODE1, AI | ALLCALL),

@@ -18,9 +18,10 @@ them sits the robot down first; a second signal during the sit-down releases the
 once. A channel whose write fails holds its last pulse; one silent for MAX_SILENCE_S ends the
 run at once, since the sit-down could not be trusted. Whatever else happens (an exception), the
 servos are released on the way out: OE raised where the board's OE pin is wired
-(spotbench.deploy.output_enable; it needs no I2C), and the full-off write, tried RELEASE_ATTEMPTS
-times RELEASE_INTERVAL_S apart; a release that got through neither way is said in the summary,
-and the command exits non-zero. Every pulse sent is clipped to the calibration's limits
+(spotbench.deploy.output_enable; it needs no I2C, but holds only while this process does), and
+the full-off write, tried RELEASE_ATTEMPTS times RELEASE_INTERVAL_S apart; a full-off write that
+never got through, or an OE pin that failed, is said in the summary, and the command exits
+non-zero. Every pulse sent is clipped to the calibration's limits
 (Calibration.pulse_widths) before it reaches the chip.
 
 The same function drives the simulator in the rehearsal (spotbench.evaluate.rehearsal), through
@@ -130,11 +131,12 @@ class RunResult:
     missed: int = 0
     released: bool = False
     release: str = ""
-    """How the servos were released: "full-off", "full-off, OE high", or "OE high" after the
-    full-off write failed (_release)."""
+    """How the servos were released: "full-off", or "full-off, OE high" with the OE pin."""
     release_error: str = ""
-    """Why no release got through (the full-off write failed RELEASE_ATTEMPTS times, and OE was
-    not wired or could not be set); empty when one did."""
+    """Why the full-off write got through none of its RELEASE_ATTEMPTS (OE raised or not, since
+    OE holds the outputs off only while this process holds its line); empty when it got through."""
+    oe_error: str = ""
+    """Why the OE pin could not be raised at the release; empty when it was, or is not wired."""
     retries: int = 0
     """Block transfers that needed their second try (spotbench.deploy.i2c.RetryingBus)."""
     imu_misses: int = 0
@@ -147,8 +149,9 @@ class RunResult:
 
     @property
     def failed(self) -> bool:
-        """It ended by a fall, an outage or a failed release (the command's exit status is 1)."""
-        return self.fell or self.outage or bool(self.release_error)
+        """It ended by a fall, an outage or a failed release or OE pin (the command's exit status
+        is 1)."""
+        return self.fell or self.outage or bool(self.release_error or self.oe_error)
 
     def summary(self) -> str:
         """One line: why it stopped, and how the loop kept its time."""
@@ -158,6 +161,8 @@ class RunResult:
             servos = f"THE RELEASE FAILED ({self.release_error}): the servos may still hold, cut their power"
         else:
             servos = f"servos released ({self.release})" if self.released else "no servo was driven"
+        if self.oe_error:
+            servos += f"; THE OE PIN FAILED ({self.oe_error}): check its line"
         return (
             f"stopped: {self.reason}; {servos}; {self.steps} steps ({self.walk_steps} walking), "
             f"{self.overruns} overruns, {self.held} held, {self.missed} missed; I2C: {self.retries} transfers "
@@ -374,42 +379,40 @@ def run(
 
 def _release(pca: Pca9685, output_enable: OutputEnable | None, clock: Clock, result: RunResult) -> None:
     """OE high where it is wired (it needs no I2C), then the full-off write, tried
-    RELEASE_ATTEMPTS times RELEASE_INTERVAL_S apart; how it went goes into `result`, nothing is
+    RELEASE_ATTEMPTS times RELEASE_INTERVAL_S apart; how it went goes into `result`. Nothing is
     raised, so that the log is saved and an exception on its way out is not replaced."""
-    full_off = oe = ""  # what failed, of each
     if output_enable is not None:
         try:
             output_enable.disable()
-        except OSError as exc:
-            oe = f"OE pin failed: {exc.strerror or exc}"
+        except Exception as exc:  # gpiod's own errors too: the full-off write must still be tried
+            result.oe_error = f"{type(exc).__name__}: {exc}"
     for attempt in range(1, RELEASE_ATTEMPTS + 1):
         try:
             pca.release()
             break
         except OSError as exc:
             if attempt == RELEASE_ATTEMPTS:
-                full_off = f"full-off failed: {exc.strerror or exc}, {RELEASE_ATTEMPTS} tries"
-            else:
-                sleep_for(clock, RELEASE_INTERVAL_S)
-    if not full_off:
-        result.release = "full-off" if output_enable is None else f"full-off; {oe}" if oe else "full-off, OE high"
-    elif output_enable is not None and not oe:
-        result.release = f"OE high; {full_off}"
-    else:
-        result.release_error = "; ".join(filter(None, [oe, full_off]))
+                result.release_error = f"full-off: {exc.strerror or exc}, {RELEASE_ATTEMPTS} tries"
+                if output_enable is not None and not result.oe_error:
+                    result.release_error += "; OE is high, but only until this command exits"
+                return
+            sleep_for(clock, RELEASE_INTERVAL_S)
+    result.release = "full-off" if output_enable is None or result.oe_error else "full-off, OE high"
 
 
 class _HeldImu:
     """The calibrated IMU as the loop reads it: a failed read holds the last reading (at first,
     the calibration's at rest) until the IMU has been silent for MAX_SILENCE_S; then `silent`
     says why the walk must stop, and it is read no more (a hanging bus would cost each tick its
-    timeout). The read after failed ones moves the filter on over the ticks it missed."""
+    timeout). Each read moves the filter on by the time since the last good one (the ticks that
+    failed or that the schedule skipped)."""
 
     def __init__(self, imu: BodyImu, clock: Clock, result: RunResult) -> None:
         assert imu.rest is not None, "the IMU is read only after its calibration"
         self.imu, self.clock, self.result = imu, clock, result
         self.last: ImuReading = imu.rest
-        self.missed = 0
+        self.last_due: float | None = None
+        """When the last good read was due (None before the first: the filter's own step)."""
         self.silence = Silence()
         self.silent = ""
 
@@ -418,16 +421,16 @@ class _HeldImu:
         if self.silent:
             return self.last, True
         try:
-            self.last = self.imu.read(steps=self.missed + 1)
+            gap = None if self.last_due is None else due - self.last_due
+            self.last = self.imu.read(gap if gap is not None and gap > 1.5 * self.imu.filter.dt else None)
         except HardwareError as exc:
-            self.missed += 1
             self.result.imu_misses += 1
             now = self.clock.now()
             if self.silence.failed(due, now):
                 self.silent = f"{exc} for {self.silence.lasted(now):.2f} s"
                 self.result.outage = True
             return self.last, True
-        self.missed = 0
+        self.last_due = due
         self.silence.through()
         return self.last, False
 
