@@ -20,7 +20,7 @@ from pathlib import Path
 
 from spotbench.deploy.bundle import SPEC_FILE as EXPORT_SPEC_FILE
 from spotbench.fileio import atomic_write_text
-from spotbench.train.rundir import RunDir
+from spotbench.train.rundir import MODEL_FILE, RunDir
 
 EXPORT_DIR = "export"
 BULK_DIRS = ("checkpoint", ".checkpoint.old", "snapshots")
@@ -67,6 +67,11 @@ def export_dir(run_dir: Path) -> Path:
 def is_exported(run_dir: Path) -> bool:
     """Whether the run's export is complete (the export is renamed into place whole)."""
     return (export_dir(run_dir) / EXPORT_SPEC_FILE).is_file()
+
+
+def keeps_policy(run_dir: Path) -> bool:
+    """Whether the run has a policy to evaluate: its pickle-free export, or its SB3 model."""
+    return is_exported(run_dir) or (Path(run_dir) / MODEL_FILE).is_file()
 
 
 def bulk(run_dir: Path) -> list[Path]:

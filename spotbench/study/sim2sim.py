@@ -22,11 +22,8 @@ from spotbench.fileio import write_json
 from spotbench.scenarios import parse_scenario
 from spotbench.study.jobs import _locked
 from spotbench.study.layout import load_spec, run_dir
-from spotbench.study.share import is_exported
+from spotbench.study.share import keeps_policy
 from spotbench.train.rundir import RunDir
-
-MODEL_FILE = "model.zip"
-"""A run's SB3 model (spotbench.train.policies.MODEL_FILE, not imported: it loads torch)."""
 
 
 def result_path(run: Path) -> Path:
@@ -60,7 +57,7 @@ def sim2sim_study(
                     log(f"{label}: already has {result_path(run).relative_to(study_dir)}")
                     continue
                 with _locked(run):
-                    if not (is_exported(run) or (run / MODEL_FILE).is_file()):
+                    if not keeps_policy(run):
                         log(f"{label}: neither an export nor a model to evaluate, skipped")
                         continue
                     walker = load_walker(run)

@@ -28,11 +28,9 @@ from spotbench.evaluate.stress_families import RESULT_FILE, Family
 from spotbench.fileio import write_json
 from spotbench.study.jobs import _locked
 from spotbench.study.layout import load_spec, open_loop_dir, run_dir
-from spotbench.study.share import is_exported
+from spotbench.study.share import keeps_policy
 from spotbench.train.rundir import RunDir
 
-MODEL_FILE = "model.zip"
-"""A run's SB3 model (spotbench.train.policies.MODEL_FILE, not imported: it loads torch)."""
 GAIT_KEY = "open_loop"
 POLICY_KEY = "policy"
 
@@ -68,7 +66,7 @@ def study_targets(
             for seed in range(spec.seeds):
                 run = run_dir(study_dir, algo, scenario, seed)
                 label = f"{algo} {scenario} seed {seed}"
-                if RunDir(run).state() != "finished" or not (is_exported(run) or (run / MODEL_FILE).is_file()):
+                if RunDir(run).state() != "finished" or not keeps_policy(run):
                     log(f"{label}: not finished or no policy kept, skipped")
                     continue
                 done = result_path(run).is_file()

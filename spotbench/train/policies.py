@@ -13,9 +13,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from spotbench.envs.rollout import Policy
 from spotbench.errors import UsageError
-
-MODEL_FILE = "model.zip"
-NORMALIZER_FILE = "vecnormalize.pkl"
+from spotbench.train.rundir import MODEL_FILE as MODEL_FILE
+from spotbench.train.rundir import NORMALIZER_FILE as NORMALIZER_FILE
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:

@@ -23,6 +23,9 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.fileio import atomic_write_text, read_json, write_json
 
+MODEL_FILE = "model.zip"
+"""The final SB3 model (spotbench.train.policies loads it); here, where nothing loads torch."""
+NORMALIZER_FILE = "vecnormalize.pkl"
 CURVE_FIELDS = ("env_steps", "wall_s", "return_mean", "return_std", "distance_mean", "fall_rate", "baseline_return")
 
 
