@@ -100,6 +100,7 @@ def test_ctrl_c_stops_a_local_study_and_a_rerun_continues_it(tmp_path):
     out, err = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, err
     assert out.count(": done ->") == 4 and out.count("already done") == 1, out  # the reference is kept
+    assert "4 finished runs without a sim-to-sim result, 4 without a stress result: `spotbench sim2sim" in out
     assert files(study / "open-loop") == finished
     for run in sorted(study.glob("runs/*/*/*")):
         assert json.loads((run / "status.json").read_text())["state"] == "finished"

@@ -162,9 +162,34 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         )
     else:
         print(f"study finished: {study}")
+    hint = _evaluations_hint(study)
+    if hint:
+        print(hint)
     if not args.no_report:
         print(f"report: {write_report(study)}")
     return 0
+
+
+def _evaluations_hint(study: Path) -> str | None:
+    """What the report's transfer and robustness sections still lack, and the commands that add
+    it (they are separate, idempotent steps: spotbench/study/sim2sim.py, spotbench/study/stress.py)."""
+    from spotbench.study import sim2sim, stress
+    from spotbench.study.layout import load_spec, run_dir
+    from spotbench.study.share import keeps_policy
+
+    spec = load_spec(study)
+    runs = [run_dir(study, a, sc, k) for a in spec.algos for sc in spec.scenarios for k in range(spec.seeds)]
+    runs = [run for run in runs if keeps_policy(run)]
+    transfer = sum(not sim2sim.result_path(run).is_file() for run in runs)
+    stressed = sum(not stress.result_path(run).is_file() for run in runs)
+    if not transfer and not stressed:
+        return None
+    return (
+        f"{transfer} finished run{'s' if transfer != 1 else ''} without a sim-to-sim result, {stressed} without a "
+        "stress result: "
+        f"`spotbench sim2sim {study}` and `spotbench stress {study}` add them (the report's transfer and "
+        "robustness sections)"
+    )
 
 
 def _plan_text(
