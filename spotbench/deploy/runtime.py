@@ -368,7 +368,9 @@ def run(
             result.retries = retrying.retries
             result.log.meta.update(
                 reason=result.reason,
+                release=result.release,
                 release_error=result.release_error,
+                oe_error=result.oe_error,
                 retries=result.retries,
                 imu_misses=result.imu_misses,
                 write_misses=result.write_misses,

@@ -14,10 +14,10 @@ One array per field, one row per tick (stand-up, walk and sit-down; PHASES names
 and, once: control_dt, reason (why it stopped), gyro_bias, mount (--mount's chip -> body rotation),
 level (the level rotation applied after it, spotbench.deploy.level; the identity without one), chip,
 overruns, missed, retries (block transfers that needed a second try), imu_misses and
-write_misses (reads and frames that failed twice, ridden out),
-release_error (empty unless the full-off write failed). The file is written when the run ends,
-also when it ends by a signal or an error, under a temporary name renamed into place
-(spotbench.fileio), so a reader finds the whole log or none.
+write_misses (reads and frames that failed twice, ridden out), release (how the servos were
+released), release_error and oe_error (empty unless the full-off write, or the OE pin, failed).
+The file is written when the run ends, also when it ends by a signal or an error, under a
+temporary name renamed into place (spotbench.fileio), so a reader finds the whole log or none.
 
 `replay` puts the logged observations of the walk back through an export's controller and
 compares what it does with what the robot did: the same actions and joint targets, and the same
