@@ -152,6 +152,17 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
     _mount_option(run, recorded=True)
     run.set_defaults(func=_robot_run)
 
+    calibrate = verbs.add_parser(
+        "calibrate",
+        help="measure each joint's servo (channel, centre, scale and direction, limits) into EXPORT_DIR/servos.json, "
+        "moving it from the keyboard; each joint is saved as it is finished",
+    )
+    calibrate.add_argument("export_dir", type=Path, help="the export directory robot run runs (servos.json is there)")
+    calibrate.add_argument("--joint", nargs="+", metavar="NAME", help="only these joints, e.g. FL_hip (default: all)")
+    calibrate.add_argument("--bus", type=_bus_number, default=1, help="I2C bus number (/dev/i2c-N)")
+    calibrate.add_argument("--pca-address", type=_i2c_address, default=0x40, help="PCA9685 address")
+    calibrate.set_defaults(func=_robot_calibrate)
+
     level = verbs.add_parser(
         "level",
         help="with the robot at rest and its body level: measure the IMU's tilt (accelerometer offset, a chip "
@@ -257,6 +268,23 @@ def _robot_level(args: argparse.Namespace) -> int:
     )
     print(measured.summary(path))
     return 0
+
+
+def _robot_calibrate(args: argparse.Namespace) -> int:
+    from spotbench.deploy.bundle import CALIBRATION_FILE
+    from spotbench.deploy.calibration import Calibration
+    from spotbench.deploy.i2c import open_bus
+    from spotbench.deploy.pca9685 import Pca9685
+    from spotbench.deploy.servo_setup import calibrate_servos, parse_joints
+
+    joints = parse_joints(args.joint)
+    Calibration.load(args.export_dir / CALIBRATION_FILE)  # missing or corrupt: refused before the bus opens
+    pca = Pca9685(open_bus(args.bus), args.pca_address)
+    pca.check(f" on I2C bus {args.bus}")
+    pca.start()
+    saved = calibrate_servos(pca, args.export_dir, joints)
+    print(f"{len(saved)} of {len(joints)} joints calibrated into {args.export_dir / CALIBRATION_FILE}; servos released")
+    return 0 if len(saved) == len(joints) else 1
 
 
 def _robot_replay(args: argparse.Namespace) -> int:

@@ -153,6 +153,11 @@ class Pca9685:
         if error is not None:
             raise FrameError(failed, error)
 
+    def off(self, channel: int) -> None:
+        """One channel fully off (its OFF_H full-off bit): that servo stops holding."""
+        register, _ = channel_write(channel, 0)
+        self.bus.write_i2c_block_data(self.address, register, [0, 0, 0, FULL])
+
     def release(self) -> None:
         """All outputs fully off: the servos stop holding (ALL_LED_OFF_H's full-off bit)."""
         self.bus.write_byte_data(self.address, ALL_LED_OFF_H, FULL)
