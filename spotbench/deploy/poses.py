@@ -21,6 +21,12 @@ STAND_SECONDS = 2.0
 SIT_SECONDS = 1.5
 
 
+def stand_pose() -> np.ndarray:
+    """(12,) joint angles of the stand pose: every foot under its hip at the stand height (the
+    pose a walk starts from; Controller.reset's first targets)."""
+    return legs_ik(stand_feet())
+
+
 def rest_pose() -> np.ndarray:
     """(12,) joint angles of the rest pose."""
     feet = stand_feet()

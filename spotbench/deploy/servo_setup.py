@@ -2,27 +2,33 @@
 joint at a time, by moving the servo from the keyboard (docs/robot.md, section 2).
 
 For each joint: the PCA9685 channel it is wired to; its centre (the pulse at which the joint sits
-in a pose one can check by eye or with a square: REFERENCE_POSES); its scale and direction (the
-joint is sent SCALE_STEP_US past the centre and one types the angle it turned, in degrees,
-signed in spotbench's joint convention); and its limits (one moves it toward each end and
-accepts the last pulse before the leg touches anything; the limit is set LIMIT_MARGIN_US
-inside it). The file is written whole after each joint (atomically), so that stopping at any
-point, `q`, Ctrl-C or the end of the input, keeps every joint finished; the servos are released
-(PCA9685 full-off) at the end, whatever ends it.
+in a pose one can check by eye or with a square: REFERENCE_POSES); its limits (one moves it
+toward each end, at most LIMIT_MOVE_US at a time, and accepts the last pulse before the leg
+touches anything; the limit is set LIMIT_MARGIN_US inside it); and its scale and direction (the
+joint is sent up to SCALE_STEP_US from the centre, toward the side with room, and one types the
+angle it turned, in degrees, signed in spotbench's joint convention). A joint whose stand or
+rest pose would fall outside its limits is said, and measured again unless kept on purpose. The
+file is written whole after each joint (atomically), so that stopping at any point, `q`,
+Ctrl-C or the end of the input, keeps every joint finished; each servo is released (full-off)
+when its joint is done, and all of them however the dialogue ends.
 
-While moving, a pulse is only ever one of the servo's own range, SERVO_RANGE_US. The dialogue
-reads lines through `ask` and writes through `say`, so that it runs unchanged against the
-emulated chip of the rehearsal (tests/test_servo_setup.py).
+Nothing moves before one confirms that the leg is clear: the first pulse of a joint reaches the
+servo at full speed from wherever the joint lies. While moving, a pulse is only ever one of the
+servo's own range, SERVO_RANGE_US. The dialogue reads lines through `ask` and writes through
+`say`, so that it runs unchanged against the emulated chip of the rehearsal
+(tests/test_servo_setup.py).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from spotbench.deploy import poses
 from spotbench.deploy.bundle import CALIBRATION_FILE
 from spotbench.deploy.calibration import (
     DS3218_RANGE_US,
@@ -40,10 +46,15 @@ SERVO_RANGE_US = DS3218_RANGE_US
 STEP_US, BIG_STEP_US = 5.0, 50.0
 """`+`/`-` move by STEP_US (about half a degree on a DS3218), `++`/`--` by BIG_STEP_US."""
 SCALE_STEP_US = 300.0
-"""How far past the centre the joint is sent to measure its scale: about 27 degrees on a DS3218,
-a turn a protractor reads to a degree or two (a 4-7 % error in the scale)."""
+"""How far from the centre the joint is sent to measure its scale (less where its limit is
+nearer): about 27 degrees on a DS3218, a turn a protractor reads to a degree or two (a 4-7 %
+error in the scale)."""
 LIMIT_MARGIN_US = 40.0
 """How far inside the last safe pulse a limit is set: about 3.6 degrees on a DS3218."""
+LIMIT_MOVE_US = 100.0
+"""The largest move typed in while looking for a limit (about 9 degrees): slowly, toward a stop."""
+MIN_ROOM_US = 100.0
+"""How far from the centre each limit must be, at least: room for the scale's turn to be read."""
 SCALE_SANITY = (0.5, 2.0)
 """A measured |us_per_rad| this many times the DS3218's 636.6 or more apart is refused: a
 misread angle, not a servo (the 270-degree DS3218, 424 µs/rad, is inside)."""
@@ -111,8 +122,9 @@ class _Dialogue:
         self.pca.write(np.array([pulse]), [channel])
         return pulse
 
-    def jog(self, channel: int, start: float, prompt: str) -> float:
-        """Move the servo from `start` until `ok`; returns the pulse accepted."""
+    def jog(self, channel: int, start: float, prompt: str, max_move: float | None = None) -> float:
+        """Move the servo from `start` until `ok`, a typed pulse at most `max_move` away; returns
+        the pulse accepted."""
         pulse = self.send(channel, start)
         moves = {"+": STEP_US, "-": -STEP_US, "++": BIG_STEP_US, "--": -BIG_STEP_US}
         while True:
@@ -130,21 +142,37 @@ class _Dialogue:
             if not SERVO_RANGE_US[0] <= wanted <= SERVO_RANGE_US[1]:
                 self.say(f"  {answer}: outside the servo's {SERVO_RANGE_US[0]:.0f}-{SERVO_RANGE_US[1]:.0f} µs")
                 continue
+            if max_move is not None and abs(wanted - pulse) > max_move:
+                self.say(f"  {answer}: more than {max_move:.0f} µs at once; near a stop, move slowly")
+                continue
             pulse = self.send(channel, wanted)
 
 
-def _scale_problem(degrees: float) -> str | None:
+def _scale_problem(degrees: float, step: float) -> str | None:
+    """Why a turn of `degrees` for `step` µs is not a hobby servo's, or None."""
     if degrees == 0:
         return "the joint must have turned"
-    magnitude = abs(SCALE_STEP_US / math.radians(degrees)) / DS3218_US_PER_RAD
+    magnitude = abs(step / math.radians(degrees)) / DS3218_US_PER_RAD
     if not SCALE_SANITY[0] <= magnitude <= SCALE_SANITY[1]:
-        expected = math.degrees(SCALE_STEP_US / DS3218_US_PER_RAD)
-        return f"{SCALE_STEP_US:.0f} µs turn a hobby servo {expected:.0f} degrees or so: measure again"
+        expected = math.degrees(abs(step) / DS3218_US_PER_RAD)
+        return f"{abs(step):.0f} µs turn a hobby servo {expected:.0f} degrees or so: measure again"
     return None
 
 
+def _outside(servo: ServoCalibration, index: int) -> list[str]:
+    """The robot's own poses (stand, rest) that this joint's calibration cannot reach."""
+    problems = []
+    for pose, angles in (("stand", poses.stand_pose()), ("rest", poses.rest_pose())):
+        q = float(angles[index])
+        pulse = servo.centre_us + servo.us_per_rad * (q - servo.centre_rad)
+        if not servo.min_us <= pulse <= servo.max_us:
+            problems.append(f"the {pose} pose ({q:+.2f} rad) needs {pulse:.0f} µs")
+    return problems
+
+
 def _joint(d: _Dialogue, current: ServoCalibration, taken: dict[int, str], index: int) -> ServoCalibration:
-    """One joint's dialogue: channel, centre, scale, limits."""
+    """One joint's dialogue: channel, centre, limits, scale; again until its poses fit or it is
+    kept as it is."""
     name = current.name
     kind = name.split("_", 1)[1]
     centre_rad, pose = REFERENCE_POSES[kind]
@@ -153,29 +181,45 @@ def _joint(d: _Dialogue, current: ServoCalibration, taken: dict[int, str], index
         if value != int(value) or not 0 <= value <= 15:
             return "a PCA9685 channel is 0-15"
         other = taken.get(int(value))
-        return None if other in (None, name) else f"channel {int(value)} is {other}'s"
+        return None if other in (None, name) else f"channel {int(value)} is {other}'s (swap through a free one, 12-15)"
 
-    d.say(f"{name} ({index} of {len(JOINT_NAMES)})")
+    d.say(f"{name} ({index + 1} of {len(JOINT_NAMES)})")
     channel = int(d.number(f"  channel [{current.channel}]: ", channel_problem, current.channel))
-    d.say(f"  centre: bring the joint to {centre_rad:+.4f} rad, {pose} ({HELP})")
-    guess = current.centre_us + current.us_per_rad * (centre_rad - current.centre_rad)  # where it should be
-    centre_us = d.jog(channel, guess, f"  {name} centre")
-    turned = d.send(channel, centre_us + SCALE_STEP_US)
-    d.say(f"  scale: the joint is now at {turned:.0f} µs; positive is {POSITIVE[kind]}")
-    degrees = d.number("  how far did it turn from the centre, in degrees (signed)? ", _scale_problem)
-    us_per_rad = (turned - centre_us) / math.radians(degrees)
-    limits = []
-    for end, sign in (("lowest", -1.0), ("highest", 1.0)):
-        d.say(f"  limit: move toward the {end} pulse; ok at the last one before the leg touches anything")
-        while True:
-            last = d.jog(channel, centre_us, f"  {name} {end}")
-            limit = last - sign * LIMIT_MARGIN_US
-            if sign * (limit - centre_us) > 0:
-                break
-            d.say(f"  {last:.0f} µs is within {LIMIT_MARGIN_US:.0f} µs of the centre: the joint needs room to move")
-        limits.append(limit)
+    guess = float(np.clip(current.centre_us + current.us_per_rad * (centre_rad - current.centre_rad), *SERVO_RANGE_US))
+    while True:
+        d.line(f"  the servo goes to {guess:.0f} µs at full speed from where the joint lies: clear? Enter to go ")
+        d.say(f"  centre: bring the joint to {centre_rad:+.4f} rad, {pose} ({HELP})")
+        centre_us = d.jog(channel, guess, f"  {name} centre")
+        limits = []
+        for end, sign in (("lowest", -1.0), ("highest", 1.0)):
+            d.say(f"  limit: move slowly toward the {end} pulse; ok at the last one before the leg touches anything")
+            while True:
+                last = d.jog(channel, centre_us, f"  {name} {end}", LIMIT_MOVE_US)
+                limit = last - sign * LIMIT_MARGIN_US
+                if sign * (limit - centre_us) >= MIN_ROOM_US:
+                    break
+                room = MIN_ROOM_US + LIMIT_MARGIN_US
+                d.say(f"  {last:.0f} µs is within {room:.0f} µs of the centre: the joint needs room to move")
+            limits.append(limit)
+        low, high = limits
+        step = min(SCALE_STEP_US, max(centre_us - low, high - centre_us))
+        step = step if high - centre_us >= centre_us - low else -step
+        step = d.send(channel, centre_us + step) - centre_us
+        d.say(f"  scale: the joint is now {step:+.0f} µs from the centre; positive is {POSITIVE[kind]}")
+        ask = "  how far did it turn from the centre, in degrees (signed)? "
+        degrees = d.number(ask, partial(_scale_problem, step=step))
+        servo = ServoCalibration(
+            name, channel, centre_us, round(centre_rad, 6), round(step / math.radians(degrees), 3), low, high
+        )
+        problems = _outside(servo, index)
+        if not problems:
+            break
+        d.say(f"  {'; '.join(problems)}, outside {low:.0f}-{high:.0f} µs: the horn may sit a spline tooth off")
+        if d.line("  keep it anyway (y), or measure this joint again (Enter)? ").lower() == "y":
+            break
+        guess = centre_us
     d.pca.off(channel)
-    return ServoCalibration(name, channel, centre_us, round(centre_rad, 6), round(us_per_rad, 3), limits[0], limits[1])
+    return servo
 
 
 def calibrate_servos(
@@ -197,7 +241,7 @@ def calibrate_servos(
             servos = list(calibration.servos)
             i = JOINT_NAMES.index(name)
             taken = {s.channel: s.name for s in servos if s.name != name}
-            servos[i] = _joint(d, servos[i], taken, i + 1)
+            servos[i] = _joint(d, servos[i], taken, i)
             calibration = Calibration(servos, source=str(path))
             write_json(path, calibration.as_dict())
             saved.append(name)
@@ -206,7 +250,7 @@ def calibrate_servos(
                 f"  saved {name}: channel {s.channel}, {s.centre_us:.0f} µs at {s.centre_rad:+.4f} rad, "
                 f"{s.us_per_rad:+.1f} µs/rad, limits {s.min_us:.0f}-{s.max_us:.0f} µs"
             )
-    except Stop:
+    except (Stop, KeyboardInterrupt):
         say(f"stopped: {len(saved)} joint{'s' if len(saved) != 1 else ''} saved in {path}")
     finally:
         pca.release()
