@@ -390,7 +390,10 @@ def test_the_robot_commands_end_to_end(export, tmp_path, capsys):
     assert out[-1].startswith("stopped: walked the 1 s asked for; servos released (full-off)")
     assert "; I2C: " in out[-1] and "; I2C: 0 transfers retried" not in out[-1]
     assert main(["robot", "replay", str(log), str(export)]) == 0
-    assert capsys.readouterr().out.strip().endswith("reproduced")
+    replayed = capsys.readouterr().out.strip().splitlines()
+    assert replayed[0].startswith("the run stopped: walked the 1 s asked for; 225 steps (50 walking); 0 held;")
+    assert "; retries " in replayed[0] and replayed[0].endswith("; released (full-off)")
+    assert replayed[-1] == "reproduced"
     for args, words in (
         (["robot", "run", str(export), "--bus", "99", "--feet", "17,27,22,23", "--dry-run"], "no I2C bus /dev/i2c-99"),
         (["robot", "run", str(export)], "trained with foot contacts"),

@@ -289,9 +289,11 @@ def _robot_calibrate(args: argparse.Namespace) -> int:
 
 def _robot_replay(args: argparse.Namespace) -> int:
     from spotbench.deploy.controller import Controller
-    from spotbench.deploy.steplog import REPLAY_TOLERANCE, read_log, replay
+    from spotbench.deploy.steplog import REPLAY_TOLERANCE, describe, read_log, replay
 
-    r = replay(read_log(args.log), Controller.load(args.export_dir))
+    log = read_log(args.log)
+    print(describe(log))
+    r = replay(log, Controller.load(args.export_dir))
     print(
         f"replayed {r.steps} walking steps: max |action - logged| {r.max_action_error:.2g}, max |joint target - "
         f"logged| {r.max_target_error:.2g} rad, max |observation - logged| {r.max_phase_error:.2g}"

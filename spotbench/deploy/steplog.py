@@ -90,6 +90,28 @@ def read_log(path: Path) -> dict[str, np.ndarray]:
         raise UsageError(f"{path} is not a robot log (.npz written by robot run --log): {exc}") from None
 
 
+def describe(log: dict[str, np.ndarray]) -> str:
+    """One line on the logged run: why it stopped, its steps, and what the loop and the bus went
+    through (a log written before a count was recorded leaves that count out)."""
+
+    def meta(key: str) -> Any:
+        return log[key].item() if key in log and log[key].ndim == 0 else None
+
+    phases = log.get("phase", np.zeros(0))
+    parts = [f"the run stopped: {meta('reason') or 'no reason recorded'}"]
+    parts.append(f"{len(phases)} steps ({int((phases == WALK).sum())} walking)")
+    if "held" in log:
+        parts.append(f"{int(np.sum(log['held']))} held")
+    counts = [(key, meta(key)) for key in ("overruns", "missed", "retries", "imu_misses", "write_misses")]
+    parts += [f"{key.replace('_', ' ')} {value}" for key, value in counts if value is not None]
+    release, failed = meta("release"), meta("release_error")
+    if failed:
+        parts.append(f"THE RELEASE FAILED ({failed})")
+    elif release:
+        parts.append(f"released ({release})")
+    return "; ".join(parts)
+
+
 def replay(log: dict[str, np.ndarray], controller: Controller) -> Replay:
     """The walk's logged observations through `controller`, step by step from its reset."""
     missing = {"phase", "obs", "action", "targets", "control_dt"} - set(log)
