@@ -98,7 +98,7 @@ def test_wrong_answers_are_refused_and_asked_again(export):
     steps = ("  centre", "  scale", "  limit", "  saved")
     refusals = [line for line in said if line.startswith("  ") and not line.startswith(steps)]
     assert refusals[:8] == [
-        "  2: channel 2 is FL_knee's (swap through a free one, 12-15)",
+        "  2: channel 2 is FL_knee's (to swap two, move one through a free channel: 1, 12, 13, 14, 15)",
         "  'abc' is not a number",
         "  3000: outside the servo's 500-2500 µs",
         "  + / - move 5 µs, ++ / -- move 50 µs, a number (µs) goes there, ok accepts, q stops",

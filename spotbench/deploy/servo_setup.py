@@ -181,7 +181,10 @@ def _joint(d: _Dialogue, current: ServoCalibration, taken: dict[int, str], index
         if value != int(value) or not 0 <= value <= 15:
             return "a PCA9685 channel is 0-15"
         other = taken.get(int(value))
-        return None if other in (None, name) else f"channel {int(value)} is {other}'s (swap through a free one, 12-15)"
+        if other in (None, name):
+            return None
+        free = ", ".join(str(ch) for ch in range(16) if ch not in taken)
+        return f"channel {int(value)} is {other}'s (to swap two, move one through a free channel: {free})"
 
     d.say(f"{name} ({index + 1} of {len(JOINT_NAMES)})")
     channel = int(d.number(f"  channel [{current.channel}]: ", channel_problem, current.channel))
