@@ -37,7 +37,7 @@ import numpy as np
 from spotbench.deploy.attitude import roll_pitch_of_up
 from spotbench.deploy.bundle import LEVEL_FILE, SPEC_FILE, ExportError
 from spotbench.deploy.clock import Clock
-from spotbench.deploy.i2c import HardwareError, I2CBus
+from spotbench.deploy.i2c import HardwareError, I2CBus, RetryingBus
 from spotbench.deploy.imu import CALIBRATION_INTERVAL_S, BodyImu
 from spotbench.deploy.mounting import DEFAULT_MOUNT, parse_mount
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS
@@ -181,9 +181,10 @@ def measure(
 ) -> Level:
     """Start the IMU as `robot run` does, check that the robot rests (the gyro's spread, as the
     gyro calibration checks it, and the accelerometer's), average the body-frame specific force
-    over `seconds`, and compute L. Drives nothing but the IMU."""
+    over `seconds`, and compute L. Drives nothing but the IMU; its failed reads are tried again
+    at once and then ridden out, as in `robot run` (spotbench.deploy.i2c)."""
     check_seconds(seconds)
-    imu = BodyImu.start(bus, parse_mount(mount), clock, CALIBRATION_INTERVAL_S, address, bus_number)
+    imu = BodyImu.start(RetryingBus(bus), parse_mount(mount), clock, CALIBRATION_INTERVAL_S, address, bus_number)
     samples = int(round(seconds / CALIBRATION_INTERVAL_S))
     advice = "set it on a level floor and keep it still; nothing written"
     _, accels = imu.at_rest(clock, samples, "the level calibration", advice)
