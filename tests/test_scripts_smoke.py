@@ -21,6 +21,7 @@ SMOKE = {
     "scripts/ablation.py": ["--algo", "ppo", "--smoke"],
     "scripts/exploration_noise.py": ["--smoke"],
     "scripts/learning_check.py": ["--smoke"],
+    "scripts/noisy_bus.py": ["--smoke"],
     "scripts/readme_verdict.py": ["--smoke"],
     "scripts/sac_diagnostics.py": ["--smoke"],
     "scripts/stress_pilot.py": ["--smoke"],
