@@ -95,14 +95,14 @@ class RetryingBus:
         self.retries = 0
 
     def _retried(self, transfer: Callable[..., T], *args: Any) -> T:
-        for attempt in range(1, TRANSFER_ATTEMPTS + 1):
+        for _ in range(TRANSFER_ATTEMPTS - 1):
             try:
                 return transfer(*args)
             except OSError as exc:
-                if attempt == TRANSFER_ATTEMPTS or exc.errno == errno.ETIMEDOUT:
+                if exc.errno == errno.ETIMEDOUT:
                     raise
                 self.retries += 1
-        raise AssertionError("unreachable")
+        return transfer(*args)
 
     def read_byte_data(self, i2c_addr: int, register: int) -> int:
         return self.bus.read_byte_data(i2c_addr, register)

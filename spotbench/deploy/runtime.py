@@ -268,10 +268,12 @@ class _Robot:
             kept = np.isin(self.channels, getattr(exc, "channels", self.channels))
             self.pulses, self.sent = np.where(kept, self.pulses, pulses), np.where(kept, self.sent, q)
             self.result.write_misses += 1
-            silent = [ch for ch, k, s in zip(self.channels, kept, self.silences) if k and s.failed(due, now)]
-            for s, k in zip(self.silences, kept):
-                if not k:
-                    s.through()
+            silent = []
+            for channel, failed, silence in zip(self.channels, kept, self.silences):
+                if not failed:
+                    silence.through()
+                elif silence.failed(due, now):
+                    silent.append(channel)
             if silent:
                 which = "stopped answering" if kept.all() else f"failed channels {silent}"
                 text = (
