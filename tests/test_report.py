@@ -183,6 +183,31 @@ def test_a_session_recorded_without_its_cores_still_counts(tmp_path):
     assert load_study(study).sessions == [(60.0, None), (30.0, 4)]
 
 
+def test_the_cost_section_sums_each_runs_recorded_wall_time_by_its_cores_and_names_its_cpu(tmp_path):
+    def with_workers(algo, seed):
+        return {**one_code(algo, seed), "workers": 4}
+
+    study = make_study(tmp_path / "study", provenance=with_workers)
+    amd = {"model": "AMD EPYC", "flags": ["avx2", "fma", "avx512f", "avx512_bf16"]}
+    for seed, wall_s in ((0, 200.0), (1, 7200.0)):  # SAC's seed 2 keeps make_study's 300 s and records no CPU
+        status = {"state": "finished", "env_steps": 30_000, "wall_s": wall_s, "cpu": amd}
+        (study / "runs" / "sac" / "flat-contact" / f"seed{seed}" / "status.json").write_text(json.dumps(status))
+    text = _report(study)
+    section = text.split("## What it cost: training wall time", 1)[1].split("\n## ", 1)[0]
+    assert "| ARS | flat-contact | 3 | 5 min (5 min) | 1.00 |" in section  # 3 x 300 s x 4 workers; no range
+    assert "| SAC | flat-contact | 3 | 5 min (3 min to 2.0 h) | 2.14 |" in section  # 7700 s on one core
+    assert "| all | all scenarios | 9 | 5 min (3 min to 2.0 h) | 4.14 |" in section
+    assert "| open-loop gait | all scenarios | — | no training | 0 |" in section
+    assert (
+        "The CPU that finished each run: AMD EPYC (AVX-512, native bfloat16): 2 runs; not recorded (made before "
+        "spotbench recorded it): 7 runs." in section
+    )
+    (study / "runs" / "ppo" / "flat-contact" / "seed0" / "config.json").unlink()  # its cores are unknown now
+    section = _report(study).split("## What it cost", 1)[1].split("\n## ", 1)[0]
+    assert "| PPO | flat-contact | 3 | 5 min (5 min) | no data |" in section  # no partial sum read as the whole
+    assert "| all | all scenarios | 9 | 5 min (3 min to 2.0 h) | no data |" in section
+
+
 def test_infinite_cost_of_transport_is_ranked_not_dropped(tmp_path):
     def standing_sac(algo, seed, condition):
         s = _summary(algo, seed, condition)
@@ -402,6 +427,7 @@ SEED0 = "runs/ars/flat-contact/seed0"
             "not UTF-8",
         ),
         (lambda study: [(p / "status.json").unlink() for p in study.glob("runs/*/*/*")], "no finished runs"),
+        (_rewrite(f"{SEED0}/status.json", '{"state": "finished", "wall_s": "long"}'), "'wall_s' must be a number"),
     ],
 )
 def test_bad_study_files_are_one_line_errors_naming_the_file(tmp_path, capsys, change, needle):
@@ -545,8 +571,9 @@ def test_a_verdict_that_one_outlying_seed_decides_says_so(tmp_path):
 def test_every_table_has_the_open_loop_gait_and_every_seed_is_shown(tmp_path):
     text = _report(make_study(tmp_path / "study", seeds=5))
     tables = re.findall(r"(?:^\|.*\n)+", text, flags=re.M)
-    # summary, one code, budget, final performance, per seed (returns, then one per claim), improvement, energy, claims
-    assert len(tables) == 8 + len(CLAIMS)
+    # summary, one code, budget, cost, final performance, per seed (returns, then one per claim), improvement,
+    # energy, claims
+    assert len(tables) == 9 + len(CLAIMS)
     for table in tables:
         assert "open-loop gait" in table, table
     assert "| ARS | flat-contact | 35.0 | 36.0 | 37.0 | 38.0 | 39.0 |" in text  # the per-seed table

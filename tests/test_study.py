@@ -20,6 +20,7 @@ from spotbench.cli import main
 from spotbench.commands.options import duration_s
 from spotbench.errors import UsageError
 from spotbench.interrupt import descendants
+from spotbench.machine import cpu_record, describe
 from spotbench.report.build import write_report
 from spotbench.study.deadline import Deadline, estimated_s, left_to_train
 from spotbench.study.estimate import load_rates
@@ -70,6 +71,7 @@ def test_tiny_study_end_to_end_has_every_figure_and_table(tmp_path):
         assert heading in text
     assert "800 env steps per run, 2 seeds, scenarios flat-contact" in text
     assert "| ARS |" in text and "| PPO |" in text and "| open-loop gait |" in text
+    assert f"The CPU that finished each run: {describe(cpu_record())}: 4 runs." in text  # the cost section
 
 
 def _files(folder: Path) -> dict[str, bytes]:

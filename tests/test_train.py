@@ -18,6 +18,7 @@ from spotbench.cli import main
 from spotbench.envs.config import env_config_for
 from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.machine import cpu_record
 from spotbench.train.hyperparams import TABLE1, params_for
 from spotbench.train.policies import load_policy
 from spotbench.train.runner import train
@@ -61,7 +62,7 @@ def test_each_algorithm_trains_writes_curve_and_model_and_reloads(algo, tmp_path
     assert len({r["baseline_return"] for r in rows}) == 1
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == algo and config["env"]["horizon"] == 50 and "torch" in config["versions"]
-    assert status["state"] == "finished"
+    assert status["state"] == "finished" and status["wall_s"] > 0 and status["cpu"] == cpu_record()
     policy = load_policy(run)
     env = SpotMicroEnv(config=env_config_for("flat-no-contact", 50))
     try:

@@ -31,6 +31,7 @@ from spotbench.report.claims import (
     open_loop_value,
     seeded_scores,
 )
+from spotbench.report.cost import cost_section
 from spotbench.report.data import StudyData, load_study, own_condition
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability
@@ -507,6 +508,7 @@ SECTIONS: tuple[Section, ...] = (
     _code,
     _learning_curves,
     _budget,
+    cost_section,
     _final_performance,
     gait_strip,  # only for studies whose runs keep an export (report/gaits.py)
     policies_section,  # likewise (report/policies.py)

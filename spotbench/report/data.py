@@ -17,6 +17,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
 from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, paper_order, parse_scenario
+from spotbench.study.jobs import cores_used
 from spotbench.study.layout import Session, load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
 from spotbench.train.rundir import RunDir
@@ -41,6 +42,17 @@ class Provenance:
         return f"`{self.commit[:10]}`" + (" with uncommitted changes" if self.dirty else "")
 
 
+@dataclass(frozen=True)
+class RunCost:
+    """What a finished run took, as its status.json and config.json say: wall time of training and
+    its learning-curve evaluations (NaN where not recorded), the cores it kept busy, and the CPU
+    that finished it (None in runs made before spotbench recorded it)."""
+
+    wall_s: float = math.nan
+    cores: int | None = None
+    cpu: dict[str, Any] | None = None
+
+
 @dataclass
 class RunData:
     curve: list[dict[str, float]]
@@ -51,6 +63,7 @@ class RunData:
     """The run's sim-to-sim result (RUN/eval/sim2sim.json, `spotbench sim2sim STUDY_DIR`), if made."""
     sim2sim_provenance: Provenance = field(default_factory=Provenance)
     """The code that computed that result (none recorded before spotbench recorded it)."""
+    cost: RunCost = field(default_factory=RunCost)
 
 
 @dataclass
@@ -203,6 +216,18 @@ def provenance_of(record: dict[str, Any], path: Path) -> Provenance:
     return Provenance(*values, dirty=bool(commit.get("dirty", False)))
 
 
+def _cost(run: RunDir, algo: str) -> RunCost:
+    """The run's RunCost; a one-line error naming the file when a recorded value is malformed."""
+    status = read_json(run.status, what="a run's status.json")
+    config = read_json(run.config, what="a run's config.json") if run.config.is_file() else {}
+    wall_s, cpu = status.get("wall_s", math.nan), status.get("cpu")
+    if isinstance(wall_s, bool) or not isinstance(wall_s, (int, float)) or not (cpu is None or isinstance(cpu, dict)):
+        raise UsageError(f"corrupt file {run.status}: 'wall_s' must be a number and 'cpu' an object")
+    workers = config.get("workers") if isinstance(config, dict) else None
+    cores = cores_used(algo, workers) if isinstance(workers, int) and not isinstance(workers, bool) else None
+    return RunCost(float(wall_s), cores, cpu)
+
+
 def load_study(study_dir: Path) -> StudyData:
     """Everything the report shows, read from `study_dir`."""
     study_dir = Path(study_dir)
@@ -219,8 +244,14 @@ def load_study(study_dir: Path) -> StudyData:
                 curve = run.curve_rows()
                 if not curve:  # the trainer evaluates once more before it marks a run finished
                     raise UsageError(f"{run.curve} has no learning-curve point, yet its run is marked finished")
+                sim2sim, sim2sim_provenance = _sim2sim(run.path)
                 data.runs[(algo, scenario, seed)] = RunData(
-                    curve, _evals(run.path, scenario), _provenance(run.path), *_sim2sim(run.path)
+                    curve,
+                    _evals(run.path, scenario),
+                    _provenance(run.path),
+                    sim2sim,
+                    sim2sim_provenance,
+                    _cost(run, algo),
                 )
     data.sessions = sessions(study_dir)
     if not data.runs:

@@ -52,15 +52,20 @@ class Job:
 
     @property
     def cpus(self) -> int:
-        """Cores the job keeps busy: ARS and PPO run `workers` environment processes; SAC
-        collects with one environment on one torch thread; the open-loop gait is one rollout."""
-        return self.workers if self.algo in ("ars", "ppo") else 1
+        return cores_used(self.algo, self.workers)
 
     @property
     def gpus(self) -> int:
         """A whole GPU for a training run asked to use CUDA; none otherwise ('auto' asks for none,
         so a scheduler never reserves a GPU that the run might not use)."""
         return 1 if self.device == "cuda" and self.algo != "open-loop" else 0
+
+
+def cores_used(algo: str, workers: int) -> int:
+    """Cores a job of `algo` with `workers` keeps busy: ARS and PPO run `workers` environment
+    processes; SAC collects with one environment on one torch thread; the open-loop gait is one
+    rollout. What the plan schedules by, and what the report counts a run's core-hours by."""
+    return workers if algo in ("ars", "ppo") else 1
 
 
 def conditions_for(scenario: str, episodes_on: Callable[[str], int]) -> tuple[EvalCondition, ...]:

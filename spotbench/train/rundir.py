@@ -7,7 +7,9 @@ the last checkpoint, and never leaves a half-written file.
     checkpoint/           latest full checkpoint: model, normalizer, replay buffer, state.json
     snapshots/            model-only snapshots (SAC: every 8192 steps, Table 1)
     model.zip             the final model (and vecnormalize.pkl for ARS)
-    status.json           {"state": "running" | "finished", ...}
+    status.json           {"state": "running"}, then {"state": "finished", "env_steps": ..., "wall_s":
+                          training and learning-curve time, resumed parts summed, "cpu": the CPU
+                          that finished it (machine.cpu_record(); absent in runs made before)}
 """
 
 from __future__ import annotations

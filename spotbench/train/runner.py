@@ -22,6 +22,7 @@ from spotbench.envs.rollout import evaluate_policy, open_loop_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
+from spotbench.machine import cpu_record
 from spotbench.train.builders import build, load_checkpoint, training_env
 from spotbench.train.curve import LearningCurve
 from spotbench.train.hyperparams import ARSParams, SACParams
@@ -216,9 +217,11 @@ def _learn(
 
 
 def _finalize(run: RunDir, model: BaseAlgorithm, curve: LearningCurve) -> None:
-    """The final model (and observation filter) beside the checkpoint, then status finished."""
+    """The final model (and observation filter) beside the checkpoint, then status finished with
+    the run's wall time and this CPU (the report's cost section reads both)."""
     model.save(run.path / MODEL_FILE)
     normalizer = model.get_vec_normalize_env()
     if normalizer is not None:
         normalizer.save(str(run.path / NORMALIZER_FILE))
-    write_json(run.status, {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": curve.wall()})
+    status = {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": curve.wall(), "cpu": cpu_record()}
+    write_json(run.status, status)
