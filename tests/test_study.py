@@ -115,6 +115,8 @@ def test_killed_study_reruns_to_completion_without_touching_finished_runs(tmp_pa
         (["study", "--terrains", "lava", "--out", "x"], "--terrains: invalid choice: 'lava'"),
         (["study", "--stop-after", "1.5h", "--out", "x"], "--stop-after: '1.5h' is not a duration (e.g. 90m"),
         (["study", "--stop-after", "2h", "--executor", "ray", "--out", "x"], "works with the local executor only"),
+        (["study", "--parallel", "0", "--out", "x"], "--parallel: '0' is not a positive whole number"),
+        (["study", "--parallel", "1", "--executor", "ray", "--out", "x"], "Ray schedules its own"),
         (["report", "nowhere"], "not a study directory"),
     ],
 )
@@ -212,6 +214,19 @@ def test_a_failed_job_is_raised_even_when_the_deadline_stops_the_others(tmp_path
             [ars, broken], lambda job, message: finished.append(job.label)
         )
     assert finished == []  # the broken job failed, the long one was stopped at the deadline
+
+
+def test_parallel_one_trains_one_run_at_a_time_within_a_stretch(tmp_path, capsys):
+    """--parallel 1 (a SAC run alone on a CPU without native bfloat16): the dry run plans it, and a
+    stretch under a deadline, which always runs jobs in the process pool, starts seed 1 only after
+    seed 0 wrote its last file (by default, two cores start both at once)."""
+    assert main(["study", "--preset", "verdict", "--out", str(tmp_path / "v"), "--dry-run", "--parallel", "1"]) == 0
+    assert "local executor, 1 job at a time)" in capsys.readouterr().out
+    spec = make_spec("quick", **dict(TINY, algos=("ars",)))
+    study = run_study(spec, tmp_path / "study", progress=False, stop_after_s=600, parallel=1)
+    assert unfinished(spec, study) == []
+    mtimes = [[p.stat().st_mtime for p in (study / "runs/ars/flat-contact" / f"seed{k}").rglob("*")] for k in (0, 1)]
+    assert max(mtimes[0]) <= min(mtimes[1])
 
 
 def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):

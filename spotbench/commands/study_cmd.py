@@ -43,6 +43,16 @@ def register_study(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=positive_int, help="environment workers per run (default: the preset's)")
     p.add_argument(
+        "--parallel",
+        type=positive_int,
+        metavar="N",
+        help=(
+            "runs the local executor trains at once (default: as many as fit, cores // workers per run); "
+            "fewer where runs side by side slow each other down, e.g. --parallel 1 for SAC on a CPU without "
+            "native bfloat16. What each run computes is the same either way"
+        ),
+    )
+    p.add_argument(
         "--engine",
         choices=ENGINES,
         help="physics engine of every run, recorded in the study's spec (default: the preset's, pybullet)",
@@ -134,11 +144,13 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         raise UsageError("--stop-after limits a study that runs; a dry run starts nothing")
     if args.stop_after is not None and args.executor != "local":
         raise UsageError(STOP_AFTER_LOCAL_ONLY)
+    if args.parallel is not None and args.executor != "local":
+        raise UsageError("--parallel sets the local executor's runs at once; Ray schedules its own")
     # The local pool runs here, so the device is checked here; a Ray job's device is checked on
     # the node that runs it, and the cluster's GPUs by the executor.
     device = resolve_device(args.device) if args.executor == "local" else args.device
     if args.dry_run:
-        print(_plan_text(spec, args.out, device, args.cluster_cpus, args.only))
+        print(_plan_text(spec, args.out, device, args.cluster_cpus, args.only, args.parallel))
         return 0
     executor = None
     if args.executor == "ray":
@@ -153,6 +165,7 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         device=device,
         only=args.only,
         stop_after_s=args.stop_after,
+        parallel=args.parallel,
     )
     left = unfinished(spec, study, args.only) if args.stop_after is not None else []
     if left:
@@ -193,7 +206,12 @@ def _evaluations_hint(study: Path) -> str | None:
 
 
 def _plan_text(
-    spec: StudySpec, study_dir: Path, device: str, cluster_cpus: list[int] | None, only: list[str] | None = None
+    spec: StudySpec,
+    study_dir: Path,
+    device: str,
+    cluster_cpus: list[int] | None,
+    only: list[str] | None = None,
+    parallel: int | None = None,
 ) -> str:
     import os
 
@@ -210,7 +228,7 @@ def _plan_text(
         study_dir,
         load_rates(),
         os.cpu_count() or 1,
-        local_parallel(spec),
+        parallel or local_parallel(spec),
         cluster_cpus or DEFAULT_CLUSTER_CPUS,
         only=only,
     )

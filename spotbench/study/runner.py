@@ -163,15 +163,20 @@ def run_study(
     device: str = "cpu",
     only: Sequence[str] | None = None,
     stop_after_s: float | None = None,
+    parallel: int | None = None,
 ) -> Path:
     """Run (or continue) a study, every run on `device`; with `only`, just the runs of those
     algorithms (and the open-loop references), the rest left for a later call; with
     `stop_after_s`, only what fits in that many seconds (study/deadline.py; `unfinished` says
-    what is left). A study directory keeps its first spec."""
+    what is left); with `parallel`, that many runs at once in the local executor instead of
+    `local_parallel(spec)` (the runs compute the same either way). A study directory keeps its
+    first spec."""
     study_dir = Path(study_dir)
     check_only(spec, only)
     if stop_after_s is not None and executor is not None:
         raise UsageError(STOP_AFTER_LOCAL_ONLY)
+    if parallel is not None and executor is not None:
+        raise UsageError("parallel sets the local executor's runs at once; the executor given schedules its own")
     if not check_spec(spec, study_dir):
         write_json(study_dir / SPEC_FILE, spec.as_dict())
     if spec.shareable:
@@ -187,7 +192,7 @@ def run_study(
         too_long = _longer_than(jobs, deadline)
         if too_long:
             print(f"spotbench: {too_long}", file=sys.stderr)
-    executor = executor or LocalExecutor(local_parallel(spec), deadline)
+    executor = executor or LocalExecutor(parallel or local_parallel(spec), deadline)
     bar = None
     if progress:
         from tqdm import tqdm
