@@ -122,7 +122,7 @@ def register_report(sub: argparse._SubParsersAction) -> None:
 
 def run_study_cmd(args: argparse.Namespace) -> int:
     from spotbench.report.build import write_report
-    from spotbench.study.runner import STOP_AFTER_LOCAL_ONLY, run_study, unfinished
+    from spotbench.study.runner import PARALLEL_LOCAL_ONLY, STOP_AFTER_LOCAL_ONLY, run_study, unfinished
     from spotbench.study.spec import make_spec
     from spotbench.train.device import resolve_device
 
@@ -145,7 +145,7 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     if args.stop_after is not None and args.executor != "local":
         raise UsageError(STOP_AFTER_LOCAL_ONLY)
     if args.parallel is not None and args.executor != "local":
-        raise UsageError("--parallel sets the local executor's runs at once; Ray schedules its own")
+        raise UsageError(PARALLEL_LOCAL_ONLY)
     # The local pool runs here, so the device is checked here; a Ray job's device is checked on
     # the node that runs it, and the cluster's GPUs by the executor.
     device = resolve_device(args.device) if args.executor == "local" else args.device

@@ -22,6 +22,7 @@ from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
 
 STOP_AFTER_LOCAL_ONLY = "--stop-after works with the local executor only (a cluster's jobs outlive this process)"
+PARALLEL_LOCAL_ONLY = "--parallel sets the local executor's runs at once; Ray schedules its own"
 
 
 def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
@@ -176,7 +177,7 @@ def run_study(
     if stop_after_s is not None and executor is not None:
         raise UsageError(STOP_AFTER_LOCAL_ONLY)
     if parallel is not None and executor is not None:
-        raise UsageError("parallel sets the local executor's runs at once; the executor given schedules its own")
+        raise UsageError(PARALLEL_LOCAL_ONLY)
     if not check_spec(spec, study_dir):
         write_json(study_dir / SPEC_FILE, spec.as_dict())
     if spec.shareable:
