@@ -1,11 +1,14 @@
 """Training throughput per algorithm on this machine, and SAC's update bound.
 
-For ARS and PPO: environment steps per second of a short training run with K workers. For SAC at
-one gradient step per environment step: its training rate beside the rate of its gradient updates
-alone (`model.train` on a filled buffer, the study's own SAC), which bounds it on a CPU.
+For ARS and PPO: environment steps per second of a short training run with one worker and with K
+(a run's cost per step depends on the cores it holds, and studies that run several jobs at once
+give each one worker). For SAC at one gradient step per environment step: its training rate
+beside the rate of its gradient updates alone (`model.train` on a filled buffer, the study's own
+SAC), which bounds it on a CPU.
 
 With --record, the rates (and `spotbench bench`'s evaluation rates) go into
-spotbench/study/rates.json, from which `spotbench study --dry-run` estimates a study's cost.
+spotbench/study/rates.json, in place of this CPU's earlier ones and beside other CPUs', from which
+`spotbench study --dry-run` estimates a study's cost.
 
     python benchmarks/training_speed.py [--workers K] [--record]
     python benchmarks/training_speed.py --smoke     # a few hundred steps each: that it runs, not how fast
@@ -26,9 +29,8 @@ import torch
 from sac_speed import updates_per_s
 
 from spotbench.envs.benchmark import measure
-from spotbench.machine import cpu_record, machine_line
-from spotbench.study.estimate import RATES_FILE
-from spotbench.train.rundir import write_json
+from spotbench.machine import cpu_record, describe, machine_line
+from spotbench.study.estimate import RATES_FILE, record_rates
 from spotbench.train.runner import train
 
 RUNS = {"ars": (128_000, {}), "ppo": (16_384, {}), "sac": (3_000, {"learning_starts": 100})}
@@ -61,23 +63,24 @@ def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path, ho
     return status["env_steps"] / (time.perf_counter() - start)
 
 
-def record(rows: dict[str, tuple[float, int]]) -> None:
-    """The measured rates, with the machine they were measured on, for the dry-run estimate."""
-    write_json(
-        RATES_FILE,
+def record(rows: dict[tuple[str, int], float]) -> None:
+    """The measured rates, with the machine they were measured on, for the dry-run estimate: in
+    place of this CPU's earlier measurement, beside other CPUs'."""
+    record_rates(
         {
             "machine": f"{machine_line()}, Python {platform.python_version()}, torch {torch.__version__}",
             "cpu": cpu_record(),
             "source": "benchmarks/training_speed.py --record",
             "train": {
-                algo: {"env_steps_per_s": round(rate, 1), "workers": workers} for algo, (rate, workers) in rows.items()
+                algo: [{"env_steps_per_s": round(rate, 1), "workers": w} for (a, w), rate in rows.items() if a == algo]
+                for algo in dict.fromkeys(a for a, _ in rows)
             },
             "eval_env_steps_per_s": {
                 terrain: round(measure(terrain).env_steps_per_s, 1) for terrain in ("flat", "rough")
             },
-        },
+        }
     )
-    print(f"rates written to {RATES_FILE}")
+    print(f"rates of {describe(cpu_record())} written to {RATES_FILE}")
 
 
 def main() -> None:
@@ -92,20 +95,20 @@ def main() -> None:
     runs = SMOKE if args.smoke else RUNS
     folder = Path(tempfile.mkdtemp(prefix="spotbench-speed-"))
     try:
-        rows: dict[str, tuple[float, int]] = {}
+        rows: dict[tuple[str, int], float] = {}
         for algo, (steps, overrides) in runs.items():
-            workers = 1 if algo == "sac" else args.workers
-            horizon = SMOKE_HORIZON if args.smoke else None
-            rows[algo] = (_rate(algo, steps, workers, overrides, folder, horizon), workers)
+            for workers in [1] if algo == "sac" else sorted({1, args.workers}):
+                horizon = SMOKE_HORIZON if args.smoke else None
+                rows[algo, workers] = _rate(algo, steps, workers, overrides, folder / str(workers), horizon)
         bound = updates_per_s(updates=20) if args.smoke else updates_per_s()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")
-    for algo, (rate, workers) in rows.items():
+    for (algo, workers), rate in rows.items():
         print(f"{algo:5} {workers:7d} {rate:12.0f}")
     print(
         f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; "
-        f"SAC training runs at {rows['sac'][0] / bound:.0%} of that bound"
+        f"SAC training runs at {rows['sac', 1] / bound:.0%} of that bound"
     )
     if args.record:
         record(rows)

@@ -240,12 +240,58 @@ def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
     assert estimated_s(job, rates) < 0.3 * whole  # a quarter of the training left
 
 
+def test_a_plan_takes_this_cpus_rates_else_those_of_a_cpu_of_its_kind_and_record_keeps_the_others(tmp_path):
+    """rates.json holds one measurement per CPU; `--record` on a second CPU adds its own, on the
+    same CPU replaces it, and a CPU never measured gets the rates of one with its features."""
+    from spotbench.study.estimate import record_rates
+
+    def measurement(model: str, flags: list[str], sac: float) -> dict:
+        train = {a: [{"workers": 1, "env_steps_per_s": sac}] for a in ("ars", "ppo", "sac")}
+        evaluation = {"flat": 1000.0, "rough": 800.0}
+        cpu = {"model": model, "flags": flags}
+        return {"machine": model, "source": "test", "cpu": cpu, "train": train, "eval_env_steps_per_s": evaluation}
+
+    path = tmp_path / "rates.json"
+    avx512, avx2 = ["avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16"], ["avx2", "fma"]
+    record_rates(measurement("Xeon", avx512, 58.5), path)
+    record_rates(measurement("EPYC 7B13", avx2, 40.0), path)
+    record_rates(measurement("EPYC 7B13", avx2, 42.0), path)  # measured again: replaces, not appends
+    assert [m["cpu"]["model"] for m in json.loads(path.read_text())["measurements"]] == ["Xeon", "EPYC 7B13"]
+
+    def sac_rate(cpu: dict) -> float:
+        return load_rates(path, cpu=cpu).train["sac"][1]  # {workers: env steps/s}
+
+    assert sac_rate({"model": "EPYC 7B13", "flags": avx2}) == 42.0
+    assert sac_rate({"model": "EPYC 9654", "flags": avx2}) == 42.0  # another AVX2-only CPU: the AMD rates
+    assert sac_rate({"model": "Xeon", "flags": avx512}) == 58.5
+    assert sac_rate({"model": "an ARM board", "flags": []}) == 58.5  # no CPU of its kind: the first
+    path.write_text('{"measurements": []}')
+    with pytest.raises(UsageError, match="holds no measured rates"):
+        load_rates(path)
+    # the package's own file holds at least the Intel Xeon's measurement and loads on any CPU
+    assert load_rates(cpu={"model": "Xeon", "flags": avx512}).cpu["model"].startswith("Intel")
+
+
+def test_a_job_is_costed_at_the_measured_worker_count_nearest_its_own():
+    """PPO measured at 1 and 2 workers: a one-worker job costs one core per measured step, a
+    two-worker job two; a count never measured takes the nearest (the larger on a tie)."""
+    from spotbench.study.estimate import Rates
+
+    rates = Rates("m", "s", train={"ppo": {1: 200.0, 2: 320.0}, "sac": {1: 40.0}}, evaluation={})
+    assert rates.train_core_s_per_step("ppo", 1) == 1 / 200.0
+    assert rates.train_core_s_per_step("ppo", 2) == 2 / 320.0
+    assert rates.train_core_s_per_step("ppo", 8) == 2 / 320.0
+    assert rates.train_core_s_per_step("sac", 2) == 1 / 40.0
+    assert Rates("m", "s", {"ars": {1: 1.0, 3: 3.0}}, {}).train_core_s_per_step("ars", 2) == 1.0  # 3 / 3.0
+
+
 def test_the_plan_says_when_its_rates_are_another_cpus_and_when_this_one_lacks_a_pinned_precision(tmp_path):
     from spotbench.study.estimate import format_plan
 
     spec = PRESETS["verdict"]
-    jobs, rates = plan(spec, tmp_path), load_rates()
-    assert rates.cpu is not None and rates.cpu["model"] and "avx512f" in rates.cpu["flags"]
+    intel = {"model": "Intel(R) Xeon(R) Processor", "flags": ["avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16"]}
+    jobs, rates = plan(spec, tmp_path), load_rates(cpu=intel)
+    assert rates.cpu == intel
     same = format_plan(spec, jobs, tmp_path, rates, 2, 2, cpu=rates.cpu)
     assert "note:" not in same
     amd = {"model": "AMD EPYC 7B13 64-Core Processor", "flags": ["avx2", "fma"]}

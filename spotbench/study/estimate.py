@@ -1,23 +1,28 @@
 """What a study will cost before it runs (`spotbench study --dry-run`): its jobs, the environment
 steps and updates per algorithm, and the core-hours and wall time they take, here and on a cluster.
 
-The rates are measurements, not guesses: `rates.json` beside this file holds the training rates
-of `benchmarks/training_speed.py` and the evaluation rates of `spotbench bench`, with the machine
-they were measured on (`python benchmarks/training_speed.py --record` rewrites it for yours).
-Training cost is core-seconds per env step (a run on K workers measured at R steps/s costs K / R);
-evaluation is single-core rollouts of full episodes, an upper bound since falls end episodes early.
+The rates are measurements, not guesses: `rates.json` beside this file holds, per CPU measured,
+the training rates of `benchmarks/training_speed.py` and the evaluation rates of `spotbench
+bench`, with the machine they were measured on. A plan takes this CPU's measurement, else one of a
+CPU with the same features (the AVX2-only AMD EPYC trains SAC 1.5 times slower than the Intel
+Xeon with AVX-512 and AMX, so another kind's rates mislead), else the first; `python
+benchmarks/training_speed.py --record` adds or replaces this CPU's.
+Training cost is core-seconds per env step at the measured worker count nearest the job's (a run
+on K workers measured at R steps/s costs K / R; PPO's is far from linear in K); evaluation is
+single-core rollouts of full episodes, an upper bound since falls end episodes early.
 Wall time assumes the jobs pack the cores perfectly and is never less than the longest job.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spotbench.errors import UsageError
+from spotbench.fileio import read_json, write_json
 from spotbench.machine import FAST_BF16_CPU_FLAGS, cpu_record, describe
 from spotbench.study.jobs import Job, is_done
 from spotbench.study.spec import StudySpec
@@ -31,27 +36,55 @@ DEFAULT_CLUSTER_CPUS = (16, 64, 256)
 class Rates:
     machine: str
     source: str
-    train: dict[str, tuple[int, float]]
-    """algorithm -> (environment workers, training env steps/s) as measured."""
+    train: dict[str, dict[int, float]]
+    """algorithm -> {environment workers: training env steps/s} as measured."""
     evaluation: dict[str, float]
     """terrain -> single-core env steps/s."""
     cpu: dict[str, Any] | None = None
     """The CPU they were measured on (spotbench.machine.cpu_record), None where not recorded."""
 
-    def train_core_s_per_step(self, algo: str) -> float:
-        workers, rate = self.train[algo]
-        return workers / rate
+    def train_core_s_per_step(self, algo: str, workers: int) -> float:
+        """At the measured worker count nearest `workers` (the larger on a tie): a run's cores are
+        not all busy all the time (PPO's update and ARS's bookkeeping use one), so its cost per
+        step depends on how many it holds (the quick and verdict presets give each run one)."""
+        measured = min(self.train[algo], key=lambda w: (abs(w - workers), -w))
+        return measured / self.train[algo][measured]
 
 
-def load_rates(path: Path = RATES_FILE) -> Rates:
-    data = json.loads(Path(path).read_text())
+def _rates(data: dict[str, Any]) -> Rates:
     return Rates(
         machine=data["machine"],
         source=data["source"],
-        train={algo: (int(v["workers"]), float(v["env_steps_per_s"])) for algo, v in data["train"].items()},
+        train={
+            algo: {int(m["workers"]): float(m["env_steps_per_s"]) for m in measured}
+            for algo, measured in data["train"].items()
+        },
         evaluation={terrain: float(v) for terrain, v in data["eval_env_steps_per_s"].items()},
         cpu=data.get("cpu"),
     )
+
+
+def _measurements(path: Path) -> list[dict[str, Any]]:
+    return read_json(path, keys=("measurements",), what="measured training rates")["measurements"]
+
+
+def load_rates(path: Path = RATES_FILE, cpu: dict[str, Any] | None = None) -> Rates:
+    """The rates measured on `cpu` (default: this one), else on a CPU with its features, else the
+    first recorded (format_plan then notes that they are another CPU's)."""
+    cpu = cpu or cpu_record()
+    found = _measurements(path)
+    if not found:
+        raise UsageError(f"{path} holds no measured rates: python benchmarks/training_speed.py --record measures them")
+    flags = set(cpu.get("flags", ()))
+    same_kind = [m for m in found if set((m.get("cpu") or {}).get("flags", ())) == flags]
+    return _rates(next((m for m in found if m.get("cpu") == cpu), (same_kind or found)[0]))
+
+
+def record_rates(measurement: dict[str, Any], path: Path = RATES_FILE) -> None:
+    """Put `measurement` (with its "cpu") into rates.json in place of the one of the same CPU,
+    keeping every other CPU's."""
+    kept = [m for m in _measurements(path) if m.get("cpu") != measurement["cpu"]] if Path(path).is_file() else []
+    write_json(path, {"measurements": [*kept, measurement]})
 
 
 def updates(algo: str, steps: int, params: ARSParams | SACParams | PPOParams, horizon: int) -> int:
@@ -90,7 +123,7 @@ def job_cost(job: Job, rates: Rates) -> JobCost:
         own = job.conditions[0].terrain
         curve_points = math.ceil(job.steps / job.eval_every) + 1
         evals = final + [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
-        train_s = job.steps * rates.train_core_s_per_step(job.algo) / job.cpus
+        train_s = job.steps * rates.train_core_s_per_step(job.algo, job.workers) / job.cpus
     eval_s = sum(n / rates.evaluation[terrain] for terrain, n in evals)
     return JobCost(job, job.steps if job.algo != "open-loop" else 0, sum(n for _, n in evals), train_s + eval_s)
 
