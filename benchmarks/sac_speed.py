@@ -24,7 +24,7 @@ roofline of its update.
 
     python benchmarks/sac_speed.py [--steps 6000] [--repeats 2] [--core 0] [--json out.json]
                                    [--sbx-python /path/to/venv-with-sbx/bin/python]
-    python benchmarks/sac_speed.py --smoke     # a few hundred steps: that it runs, not how fast
+    python benchmarks/sac_speed.py --smoke     # 150 steps a command: that it runs, not how fast
 """
 
 from __future__ import annotations
@@ -58,8 +58,12 @@ model.learn({steps})
 """
 
 
-def commands(steps: int, starts: int, folder: Path, sbx_python: str | None = None) -> dict[str, tuple[list[str], int]]:
-    """The command lines compared, by name, each with the env steps it runs."""
+def commands(
+    steps: int, starts: int, folder: Path, sbx_python: str | None = None, emulated_updates: int = 50
+) -> dict[str, tuple[list[str], int]]:
+    """The command lines compared, by name, each with the env steps it runs: PyTorch's bfloat16
+    emulation, about 40 times slower than float32, at least `emulated_updates` steps past the
+    random ones and a tenth of the others' steps."""
 
     def spotbench(n: int, *options: str) -> list[str]:
         command = [sys.executable, "-m", "spotbench.cli", "train", "--algo", "sac", "--steps", str(n)]
@@ -97,7 +101,7 @@ def commands(steps: int, starts: int, folder: Path, sbx_python: str | None = Non
             spotbench(steps, *pinned, "--out", str(folder / "c")),
             steps,
         )
-        few = max(starts + 50, steps // 10)
+        few = max(starts + emulated_updates, steps // 10)
         ours["spotbench train, lean bfloat16 (PyTorch's emulation)"] = (
             [*products("torch"), *spotbench(few, *pinned, "--out", str(folder / "d"))],
             few,
@@ -166,17 +170,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=6000, help="env steps per command")
     parser.add_argument("--repeats", type=int, default=2, help="turns each command takes (the best counts)")
     parser.add_argument("--core", type=int, default=0, help="the one core every measurement runs on")
-    parser.add_argument("--smoke", action="store_true", help="a few hundred steps: check that it runs")
+    parser.add_argument("--smoke", action="store_true", help="150 steps a command: check that it runs")
     parser.add_argument("--json", help="also write the results here")
     parser.add_argument("--sbx-python", help="a Python with sbx-rl installed: also time plain SBX SAC (JAX)")
     args = parser.parse_args()
-    steps, starts, repeats = (300, 100, 1) if args.smoke else (args.steps, 1000, args.repeats)
+    steps, starts, repeats, emulated = (150, 100, 1, 5) if args.smoke else (args.steps, 1000, args.repeats, 50)
     os.sched_setaffinity(0, {args.core})
 
     walls: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory(prefix="spotbench-sac-speed-") as tmp:
         for turn in range(repeats):
-            for name, (command, n) in commands(steps, starts, Path(tmp) / str(turn), args.sbx_python).items():
+            folder = Path(tmp) / str(turn)
+            for name, (command, n) in commands(steps, starts, folder, args.sbx_python, emulated).items():
                 walls.setdefault(name, []).append(timed(command, args.core) / n)
                 print(f"  {name}: {1 / walls[name][-1]:.1f} env steps/s", flush=True)
     rates = {name: 1 / min(w) for name, w in walls.items()}
