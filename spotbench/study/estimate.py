@@ -45,8 +45,9 @@ class Rates:
 
     def train_core_s_per_step(self, algo: str, workers: int) -> float:
         """At the measured worker count nearest `workers` (the larger on a tie): a run's cores are
-        not all busy all the time (PPO's update and ARS's bookkeeping use one), so its cost per
-        step depends on how many it holds (the quick and verdict presets give each run one)."""
+        not all busy all the time (PPO's epochs of updates run on one while its other workers
+        wait), so its cost per step depends on how many it holds (the quick and verdict presets
+        give each run one)."""
         measured = min(self.train[algo], key=lambda w: (abs(w - workers), -w))
         return measured / self.train[algo][measured]
 
