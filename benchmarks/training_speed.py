@@ -63,7 +63,7 @@ def _rate(algo: str, steps: int, workers: int, overrides: dict, folder: Path, ho
     return status["env_steps"] / (time.perf_counter() - start)
 
 
-def record(rows: dict[tuple[str, int], float]) -> None:
+def record(rows: dict[str, dict[int, float]]) -> None:
     """The measured rates, with the machine they were measured on, for the dry-run estimate: in
     place of this CPU's earlier measurement, beside other CPUs'."""
     record_rates(
@@ -72,8 +72,8 @@ def record(rows: dict[tuple[str, int], float]) -> None:
             "cpu": cpu_record(),
             "source": "benchmarks/training_speed.py --record",
             "train": {
-                algo: [{"env_steps_per_s": round(rate, 1), "workers": w} for (a, w), rate in rows.items() if a == algo]
-                for algo in dict.fromkeys(a for a, _ in rows)
+                algo: [{"env_steps_per_s": round(rate, 1), "workers": w} for w, rate in by_workers.items()]
+                for algo, by_workers in rows.items()
             },
             "eval_env_steps_per_s": {
                 terrain: round(measure(terrain).env_steps_per_s, 1) for terrain in ("flat", "rough")
@@ -95,20 +95,22 @@ def main() -> None:
     runs = SMOKE if args.smoke else RUNS
     folder = Path(tempfile.mkdtemp(prefix="spotbench-speed-"))
     try:
-        rows: dict[tuple[str, int], float] = {}
+        horizon = SMOKE_HORIZON if args.smoke else None
+        rows: dict[str, dict[int, float]] = {}  # algorithm -> {workers: env steps/s}, as Rates.train
         for algo, (steps, overrides) in runs.items():
             for workers in [1] if algo == "sac" else sorted({1, args.workers}):
-                horizon = SMOKE_HORIZON if args.smoke else None
-                rows[algo, workers] = _rate(algo, steps, workers, overrides, folder / str(workers), horizon)
+                rate = _rate(algo, steps, workers, overrides, folder / str(workers), horizon)
+                rows.setdefault(algo, {})[workers] = rate
         bound = updates_per_s(updates=20) if args.smoke else updates_per_s()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     print(f"{'algo':5} {'workers':>7} {'env steps/s':>12}")
-    for (algo, workers), rate in rows.items():
-        print(f"{algo:5} {workers:7d} {rate:12.0f}")
+    for algo, by_workers in rows.items():
+        for workers, rate in by_workers.items():
+            print(f"{algo:5} {workers:7d} {rate:12.0f}")
     print(
         f"SAC gradient updates/s alone (batch 256, 2x256, 1 torch thread): {bound:.0f}; "
-        f"SAC training runs at {rows['sac', 1] / bound:.0%} of that bound"
+        f"SAC training runs at {rows['sac'][1] / bound:.0%} of that bound"
     )
     if args.record:
         record(rows)
