@@ -123,7 +123,8 @@ def job_cost(job: Job, rates: Rates) -> JobCost:
     else:
         own = job.conditions[0].terrain
         curve_points = math.ceil(job.steps / job.eval_every) + 1
-        evals = final + [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
+        evals = final * (1 + len(job.milestones))  # each milestone's policy meets the final conditions
+        evals += [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
         train_s = job.steps * rates.train_core_s_per_step(job.algo, job.workers) / job.cpus
     eval_s = sum(n / rates.evaluation[terrain] for terrain, n in evals)
     return JobCost(job, job.steps if job.algo != "open-loop" else 0, sum(n for _, n in evals), train_s + eval_s)

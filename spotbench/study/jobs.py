@@ -45,6 +45,9 @@ class Job:
     """Export the finished run pickle-free and delete its pickles (StudySpec.shareable)."""
     engine: str = DEFAULT_ENGINE
     """The physics engine it trains and is evaluated in (StudySpec.engine)."""
+    milestones: tuple[int, ...] = ()
+    """Shorter budgets whose policies the run keeps, each evaluated in `conditions` and exported
+    like the final one (StudySpec.milestones)."""
 
     @property
     def label(self) -> str:
@@ -96,9 +99,22 @@ def is_done(job: Job) -> bool:
     from spotbench.train.rundir import RunDir
 
     trained = job.algo == "open-loop" or RunDir(job.out_dir).state() == "finished"
-    evaluated = all(eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file() for c in job.conditions)
-    shared = not job.shareable or job.algo == "open-loop" or is_exported(job.out_dir)
+    policies = [job.out_dir, *milestone_runs(job)] if trained else [job.out_dir]
+    evaluated = all(
+        eval_path(folder, c.terrain, c.sensing, c.randomize).is_file() for folder in policies for c in job.conditions
+    )
+    shared = not job.shareable or job.algo == "open-loop" or all(is_exported(folder) for folder in policies)
     return trained and evaluated and shared
+
+
+def milestone_runs(job: Job) -> list[Path]:
+    """The run directories of the job's milestones that its run kept (a run resumed past a
+    milestone it had not saved goes on without it: spotbench.train.milestones)."""
+    from spotbench.train.milestones import milestone_dir
+    from spotbench.train.rundir import RunDir
+
+    folders = [milestone_dir(job.out_dir, m) for m in job.milestones]
+    return [folder for folder in folders if RunDir(folder).state() == "finished"]
 
 
 def _remove_partial_writes(folder: Path) -> None:
@@ -118,9 +134,11 @@ def execute_job(job: Job) -> str:
     from spotbench.study.share import bulk, prune
 
     if is_done(job):
-        if job.shareable and job.algo != "open-loop" and bulk(job.out_dir):
-            with _locked(job.out_dir):  # killed between its export and its pruning
-                prune(job.out_dir)
+        if job.shareable and job.algo != "open-loop":
+            for folder in [job.out_dir, *milestone_runs(job)]:
+                if bulk(folder):
+                    with _locked(job.out_dir):  # killed between its export and its pruning
+                        prune(folder)
         return f"{job.label}: already done -> {job.out_dir}"
     import torch
 
@@ -136,17 +154,22 @@ def execute_job(job: Job) -> str:
             _record_open_loop(job)
         else:
             notes += _train(job, device)
-        for c in job.conditions:
-            if eval_path(job.out_dir, c.terrain, c.sensing, c.randomize).is_file():
-                continue
-            if job.algo == "open-loop":
-                evaluate_open_loop(job.out_dir, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon, job.engine)
-            else:
-                evaluate_run(job.out_dir, c.episodes, c.terrain, c.sensing, c.randomize, job.engine)
+        policies = [job.out_dir] if job.algo == "open-loop" else [job.out_dir, *milestone_runs(job)]
+        for folder in policies:
+            for c in job.conditions:
+                if eval_path(folder, c.terrain, c.sensing, c.randomize).is_file():
+                    continue
+                if job.algo == "open-loop":
+                    evaluate_open_loop(folder, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon, job.engine)
+                else:
+                    evaluate_run(folder, c.episodes, c.terrain, c.sensing, c.randomize, job.engine)
+        if job.algo != "open-loop" and len(policies) - 1 < len(job.milestones):
+            notes.append(f"{len(job.milestones) - len(policies) + 1} milestone(s) not kept: resumed past them")
         if job.shareable and job.algo != "open-loop":
             from spotbench.study.share import share_run
 
-            share_run(job.out_dir, "/".join(job.out_dir.parts[-4:]))
+            for folder in policies:
+                share_run(folder, "/".join(folder.relative_to(job.out_dir.parents[3]).parts))
             notes.append("exported, pickles deleted")
     return f"{job.label}: done -> {job.out_dir}" + "".join(f" ({note})" for note in notes)
 
@@ -172,6 +195,7 @@ def _train(job: Job, device: str) -> list[str]:
         hyperparams=job.hyperparams,
         env_overrides={"engine": job.engine},
         device=device,
+        milestones=job.milestones,
     )
     run = RunDir(job.out_dir)
     notes = []

@@ -64,6 +64,7 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
                         device=device,
                         shareable=spec.shareable,
                         engine=spec.engine,
+                        milestones=spec.milestones,
                     )
                 )
     return jobs

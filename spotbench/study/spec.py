@@ -42,6 +42,17 @@ scenarios), each run's budget, and how it is evaluated. Three presets:
   (falls end episodes early), under a tenth of the study's core-hours: SAC's training is most of
   the rest.
 
+- budget: the verdict study's flat-contact cell at the paper's budget, where two of its claims are
+  decided ("ARS reaches the highest final return on flat terrain with contact sensing" and
+  "ARS converges fastest"): ARS and PPO x 5 seeds x 4 M env steps, with the verdict preset's
+  trainer settings (one worker per run, SAC's precision fixed should SAC be added with --algos)
+  and its evaluation protocol (10 curve episodes, 20 per final condition, the same seeds), 80
+  learning-curve points (one per 50 k steps: at least one per ARS update of up to 64 k). Each
+  run keeps its policy at BUDGET_MILESTONES, each evaluated and exported as a finished run of
+  that budget (spotbench.train.milestones), so that one 4 M run per seed says how each verdict
+  moves with the budget; the 300 k milestone is the policy a verdict-study run of that seed
+  ends with, where training reproduces.
+
 Every preset trains in PyBullet; `engine` ("mujoco", `spotbench study --engine mujoco`) trains and
 evaluates every run of a study, and its open-loop references, in that engine instead. A spec in
 PyBullet is recorded without the key, as it was before the env had an engine, so that a study.json
@@ -78,6 +89,10 @@ hardest (its first 30 runs), then the other two of Figure 2's four panels, appen
 committed study grows into them (study.runner.adds_scenarios) without changing a run it has."""
 
 
+BUDGET_MILESTONES = (300_000, 1_000_000, 2_000_000)
+"""The budget study's shorter budgets: the verdict study's, a quarter and half the paper's."""
+
+
 @dataclass(frozen=True)
 class StudySpec:
     preset: str
@@ -107,6 +122,9 @@ class StudySpec:
     deleted, and the study directory gets a .gitignore that keeps anything else out of git."""
     engine: str = DEFAULT_ENGINE
     """The physics engine of every run and reference of the study (spotbench.sim.config.ENGINES)."""
+    milestones: tuple[int, ...] = ()
+    """Shorter budgets at which each run's policy is kept, evaluated like the final one and (in a
+    shareable study) exported (spotbench.train.milestones): RUN/milestones/<steps>/."""
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -149,6 +167,10 @@ class StudySpec:
             raise UsageError(f"workers must be positive, got {self.workers}")
         for algo, overrides in self.hyperparams.items():
             params_for(algo, overrides)  # validates names
+        if any(not isinstance(m, int) or isinstance(m, bool) or not 0 < m < self.steps for m in self.milestones):
+            raise UsageError(
+                f"milestones must be whole numbers of env steps below the budget {self.steps}, got {self.milestones}"
+            )
 
     @property
     def scenarios(self) -> list[str]:
@@ -166,10 +188,13 @@ class StudySpec:
         return self.final_episodes_by_terrain.get(terrain, self.final_episodes)
 
     def as_dict(self) -> dict[str, Any]:
-        """The spec as study.json records it: without `engine` for PyBullet, as before the env had one."""
+        """The spec as study.json records it: without `engine` for PyBullet, as before the env had one,
+        and without `milestones` when there are none."""
         record = asdict(self)
         if record["engine"] == DEFAULT_ENGINE:
             del record["engine"]
+        if not record["milestones"]:
+            del record["milestones"]  # as before studies had milestones
         return record
 
     @classmethod
@@ -230,6 +255,25 @@ PRESETS: dict[str, StudySpec] = {
         workers=1,
         hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
         shareable=True,
+    ),
+    "budget": StudySpec(
+        preset="budget",
+        algos=("ars", "ppo"),
+        terrains=("flat",),
+        sensing=("contact",),
+        scenario_list=("flat-contact",),
+        seeds=5,
+        steps=PAPER_TOTAL_STEPS,
+        horizon=500,
+        eval_points=80,
+        curve_episodes=10,
+        curve_episodes_by_terrain={"rough": 20},
+        final_episodes=20,
+        final_episodes_by_terrain={"rough": 80},
+        workers=1,
+        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
+        shareable=True,
+        milestones=BUDGET_MILESTONES,
     ),
 }
 

@@ -26,6 +26,7 @@ from spotbench.machine import cpu_record
 from spotbench.train.builders import build, load_checkpoint, training_env
 from spotbench.train.curve import LearningCurve
 from spotbench.train.hyperparams import ARSParams, SACParams
+from spotbench.train.milestones import MilestoneSaver
 from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE
 from spotbench.train.rundir import RunDir
 from spotbench.train.spec import RESUME_KEYS, TrainSpec, ars_update_cost, json_round_trip
@@ -169,6 +170,8 @@ def _learn(
     )
     curve.shown = int(model.num_timesteps)
     callbacks: list[BaseCallback] = [curve]
+    if spec.milestones:
+        callbacks.append(MilestoneSaver(spec, run, curve))
     if isinstance(spec.params, SACParams):  # Table 1's model snapshots
         callbacks.append(
             CheckpointCallback(save_freq=spec.params.checkpoint_every, save_path=str(run.snapshots), name_prefix="sac")

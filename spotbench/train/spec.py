@@ -62,6 +62,9 @@ class TrainSpec:
     threads: int = 1
     device: str = "cpu"
     """torch device of the networks (resolved: cpu or cuda; spotbench.train.device)."""
+    milestones: tuple[int, ...] = ()
+    """Shorter budgets whose final policy the run keeps on the way (spotbench.train.milestones);
+    they change nothing the run computes, so they are no resume key."""
 
     @classmethod
     def create(
@@ -79,6 +82,7 @@ class TrainSpec:
         env_overrides: dict[str, Any] | None = None,
         threads: int = 1,
         device: str = "cpu",
+        milestones: tuple[int, ...] = (),
     ) -> TrainSpec:
         """Validate every argument (UsageError naming the bad one) before anything is written."""
         if algo not in ALGORITHMS:
@@ -105,8 +109,22 @@ class TrainSpec:
                 f"ARS needs at least 2 x {params.n_delta} directions x {config.horizon} steps = "
                 f"{ars_update_cost(params, config)} env steps for one update; the budget is {total_steps}"
             )
+        milestones = tuple(sorted(set(int(m) for m in milestones)))
+        if milestones and not 0 < milestones[0] <= milestones[-1] < total_steps:
+            raise UsageError(f"milestones must lie between 0 and the budget {total_steps}, got {list(milestones)}")
         return cls(
-            algo, scenario_id, seed, total_steps, params, config, workers, eval_every, eval_episodes, threads, device
+            algo,
+            scenario_id,
+            seed,
+            total_steps,
+            params,
+            config,
+            workers,
+            eval_every,
+            eval_episodes,
+            threads,
+            device,
+            milestones,
         )
 
     @property
@@ -128,6 +146,8 @@ class TrainSpec:
             "env": asdict(self.config),
             "versions": versions(self.config.engine),
             **provenance(self.algo, self.params, self.config),  # commit and fingerprint (train/fingerprint.py)
+            # only where there are any, so that a run without milestones records what it always did
+            **({"milestones": list(self.milestones)} if self.milestones else {}),
         }
 
 
