@@ -12,6 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = {
+    "benchmarks/command_envelope.py": ["--smoke"],
     "benchmarks/cpu_agreement.py": ["--smoke"],
     "benchmarks/deploy_step.py": ["--smoke"],
     "benchmarks/engines_agree.py": ["--smoke"],
@@ -19,6 +20,7 @@ SMOKE = {
     "benchmarks/sac_speed.py": ["--smoke"],
     "benchmarks/training_speed.py": ["--smoke"],
     "scripts/ablation.py": ["--algo", "ppo", "--smoke"],
+    "scripts/budget_passes_through.py": ["--smoke"],
     "scripts/exploration_noise.py": ["--smoke"],
     "scripts/learning_check.py": ["--smoke"],
     "scripts/noisy_bus.py": ["--smoke"],

@@ -16,6 +16,7 @@ from spotbench.fileio import atomic_write_text
 from spotbench.report import figures
 from spotbench.report.aggregate import OPEN_LOOP, Estimate, estimate, normalized, references, tasks
 from spotbench.report.budget import trend
+from spotbench.report.by_budget import budget_study_pointer, by_budget_section
 from spotbench.report.claims import (
     CLAIMS,
     CURVE_RETURN,
@@ -162,7 +163,7 @@ def _code(data: StudyData, out: Path) -> list[str]:
 
 
 def _learning_curves(data: StudyData, out: Path) -> list[str]:
-    figures.learning_curves(data, out / "fig2_learning_curves.png", _caption(data))
+    figures.learning_curves(data, out / "fig2_learning_curves.png", _caption(data), marks=data.spec.milestones)
     return [
         "## Learning curves (paper Figure 2)",
         "",
@@ -202,7 +203,7 @@ def _budget(data: StudyData, out: Path) -> list[str]:
         baseline = data.curve_baseline(sc)
         rows.append(["open-loop gait", sc, "—", "—", f"0 (a fixed policy: {fmt(baseline)} throughout)", "—"])
     header = ["policy", "scenario", "runs", "env steps used", "change over the last quarter", "at the end"]
-    return lines + _table(header, rows)
+    return lines + _table(header, rows) + budget_study_pointer(data)
 
 
 def _span(values: Sequence[int]) -> str:
@@ -508,6 +509,7 @@ SECTIONS: tuple[Section, ...] = (
     _code,
     _learning_curves,
     _budget,
+    by_budget_section,  # only for studies whose runs kept milestones (report/by_budget.py)
     cost_section,
     _final_performance,
     gait_strip,  # only for studies whose runs keep an export (report/gaits.py)

@@ -10,7 +10,7 @@ summary is NaN, which the statistics carry through as "no data" (report/stats.py
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,9 @@ class RunData:
     sim2sim_provenance: Provenance = field(default_factory=Provenance)
     """The code that computed that result (none recorded before spotbench recorded it)."""
     cost: RunCost = field(default_factory=RunCost)
+    env_steps: int | None = None
+    """In a study as of a milestone (as_of): the env steps at which the run kept that milestone's
+    policy (its status.json); None in the study itself, whose curves end where their runs did."""
 
 
 @dataclass
@@ -77,6 +80,9 @@ class StudyData:
     missing: list[str] = field(default_factory=list)
     """Runs of the spec that have not finished."""
     sessions: list[Session] = field(default_factory=list)
+    curve_every: int | None = None
+    """Env steps between learning-curve evaluations, where not spec.steps // spec.eval_points: a
+    study as of a milestone (as_of) keeps its runs' curves, evaluated at the full budget's spacing."""
 
     @property
     def scenarios(self) -> list[str]:
@@ -110,13 +116,23 @@ class StudyData:
             if sc == scenario and algo in (None, a) and run.curve
         )
 
+    def policy_steps(self, scenario: str, algo: str) -> list[int]:
+        """The env steps at which each run's evaluated policy was taken: its milestone's in a study
+        as of a milestone (as_of), otherwise where the run ended (steps_used); sorted."""
+        kept = [
+            run.env_steps
+            for (a, sc, _), run in self.runs.items()
+            if (a, sc) == (algo, scenario) and run.env_steps is not None
+        ]
+        return sorted(kept) if kept else self.steps_used(scenario, algo)
+
     def curve_end(self, scenario: str) -> float:
         """The last evaluation point of the learning curves that every run of the scenario reached:
         the range over which curves are compared, since ARS stops short of the budget and PPO past
         it. Curves are evaluated every spec.steps // spec.eval_points env steps (and at their end),
         so every run is scored on the same points."""
         fewest = min(self.steps_used(scenario), default=math.inf)
-        every = max(1, self.spec.steps // self.spec.eval_points)
+        every = self.curve_every or max(1, self.spec.steps // self.spec.eval_points)
         return fewest if math.isinf(fewest) else float(fewest // every * every)
 
     def curve_baseline(self, scenario: str) -> float:
@@ -226,6 +242,57 @@ def _cost(run: RunDir, algo: str) -> RunCost:
     workers = config.get("workers") if isinstance(config, dict) else None
     cores = cores_used(algo, workers) if isinstance(workers, int) and not isinstance(workers, bool) else None
     return RunCost(float(wall_s), cores, cpu)
+
+
+MILESTONES_DIR = "milestones"
+"""spotbench.train.milestones.MILESTONES_DIR (not imported: it loads torch): a run keeps the policy of
+its milestone at m env steps as the finished run directory RUN/milestones/<m>/."""
+
+
+def budgets(spec: StudySpec) -> list[int]:
+    """The budgets a study's verdicts can be given at: its milestones and its own budget, ascending."""
+    return sorted({*spec.milestones, spec.steps})
+
+
+def as_of(data: StudyData, steps: int) -> StudyData:
+    """The study as a study of budget `steps` (one of its milestones) would be: the same runs, each
+    with its milestone's evaluations (RUN/milestones/<steps>/eval/, the same protocol as the run's
+    own) and its provenance, and its learning curve up to the env steps at which that policy was
+    kept (the curve such a run would have had; ARS, which never exceeds its budget, kept its
+    policy short of it). A run without that milestone (resumed past it: spotbench.train.milestones)
+    is missing. `steps` equal to the study's budget is the study itself."""
+    if steps == data.spec.steps:
+        return data
+    if steps not in data.spec.milestones:
+        raise UsageError(
+            f"{steps:,} env steps is not a milestone of {data.path} "
+            f"(its milestones: {', '.join(f'{m:,}' for m in data.spec.milestones) or 'none'})"
+        )
+    view = StudyData(
+        data.path,
+        replace(data.spec, steps=steps, milestones=()),
+        open_loop=data.open_loop,
+        open_loop_provenance=data.open_loop_provenance,
+        missing=list(data.missing),
+        sessions=data.sessions,
+        curve_every=data.curve_every or max(1, data.spec.steps // data.spec.eval_points),
+    )
+    for (algo, scenario, seed), run in sorted(data.runs.items()):
+        kept = RunDir(run_dir(data.path, algo, scenario, seed) / MILESTONES_DIR / str(steps))
+        if kept.state() != "finished":
+            view.missing.append(f"{algo} {scenario} seed {seed} (no {steps:,}-step milestone)")
+            continue
+        env_steps = read_json(kept.status, what="a milestone's status.json").get("env_steps")
+        if isinstance(env_steps, bool) or not isinstance(env_steps, int):
+            raise UsageError(f"corrupt file {kept.status}: 'env_steps' must be a whole number, got {env_steps!r}")
+        view.runs[(algo, scenario, seed)] = RunData(
+            [r for r in run.curve if r["env_steps"] <= env_steps],
+            _evals(kept.path, scenario),
+            _provenance(kept.path),
+            cost=_cost(kept, algo),
+            env_steps=env_steps,
+        )
+    return view
 
 
 def load_study(study_dir: Path) -> StudyData:

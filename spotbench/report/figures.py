@@ -5,6 +5,7 @@ IQM over seeds with its 95 % stratified-bootstrap interval; a cell without data 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -42,9 +43,9 @@ def _finite(values: list[float]) -> np.ndarray:
     return np.where(np.isfinite(x), x, np.nan)
 
 
-def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
+def learning_curves(data: StudyData, path: Path, caption: str, marks: Sequence[int] = ()) -> Path:
     """Figure 2: IQM over seeds of the evaluation return, 95 % bootstrap band and each seed's own
-    curve (thin), per scenario."""
+    curve (thin), per scenario; a dotted vertical line at each of `marks` (a study's milestones)."""
     scenarios = data.scenarios
     cols = min(2, len(scenarios))
     rows = int(np.ceil(len(scenarios) / cols))
@@ -77,6 +78,8 @@ def learning_curves(data: StudyData, path: Path, caption: str) -> Path:
         baseline = data.curve_baseline(scenario)
         if math.isfinite(baseline):
             ax.axhline(baseline, color=COLORS[OPEN_LOOP], ls="--", lw=1, label="open-loop gait")
+        for k, steps in enumerate(marks):
+            ax.axvline(steps, color="k", ls=":", lw=0.8, label="milestones" if k == 0 else None)
         ax.set_title(scenario)
         ax.set_xlabel("environment steps")
         ax.set_ylabel("evaluation return (IQM)")
@@ -237,4 +240,33 @@ def transfer(
         ax.set_ylabel(f"return in {other}")
         ax.set_title(f"{sc}: sim-to-sim per run", fontsize=9)
         ax.grid(alpha=0.3)
+    return _save(fig, path, caption)
+
+
+Band = tuple[float, float, float]
+"""A value and its 95 % CI."""
+
+
+def improvement_by_budget(
+    panels: dict[str, dict[str, dict[int, Band]]], reference: str, path: Path, caption: str
+) -> Path:
+    """P(X better than `reference`) against the budget (env steps per run), one panel per entry of
+    `panels` (its title -> per algorithm X -> per budget, the probability and its CI band), with
+    0.5 (no difference) dotted; a budget without data draws nothing."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.8), squeeze=False)
+    for ax, (title, series) in zip(axes.flat, panels.items()):
+        for algo, points in series.items():
+            steps = sorted(points)
+            p, low, high = (_finite([points[s][i] for s in steps]) for i in range(3))
+            color = COLORS.get(algo, "#9467bd")
+            ax.plot(steps, p, color=color, marker="o", lw=2, label=f"P({algo.upper()} better than {reference.upper()})")
+            ax.fill_between(steps, low, high, color=color, alpha=0.2)
+        ax.axhline(0.5, color="k", ls=":", lw=0.8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("budget (environment steps per run)")
+        ax.set_ylabel("probability of improvement")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        if ax.has_data():
+            ax.legend(fontsize=8)
     return _save(fig, path, caption)
