@@ -78,6 +78,8 @@ def _walk(args: argparse.Namespace) -> int:
         policy=args.policy,
         gui=args.gui,
         engine=args.engine,
+        command=args.command,
+        commands=args.commands,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -155,6 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--json", action="store_true", help="print a JSON object instead of a table")
     walk.add_argument(
         "--gui", action="store_true", help="show every episode in PyBullet's window, in real time (needs a display)"
+    )
+    walk.add_argument(
+        "--command",
+        metavar="VX,VY,WZ",
+        help=(
+            "steer: walk to this body-velocity command (m/s forward, m/s left, rad/s counter-clockwise), "
+            "e.g. 0.2,0,0.5; one starting with a minus sign as --command=-0.1,0,0 (docs/steering.md)"
+        ),
+    )
+    walk.add_argument(
+        "--commands",
+        metavar="'VX,VY,WZ@T ...'",
+        help=(
+            "steer through a timed sequence: each command from T seconds on, the first at 0, times "
+            "increasing, e.g. '0.2,0,0@0 0,0,0.8@4 0,0,0@8'"
+        ),
     )
     walk.set_defaults(func=_walk)
 

@@ -19,10 +19,15 @@ interrupt is requested, so that the one line is all a user sees.
 
 /proc lists the processes (Linux); elsewhere nothing is killed here and the workers' own
 handling of SIGINT applies.
+
+Two helpers serve every local process pool that spotbench runs (a study's jobs, the stress
+suite's episodes): `die_with_parent`, the pool's worker initializer, and `stop_pool`, which stops
+such a pool at once.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
@@ -31,7 +36,10 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
 
 _owner: int | None = None
 _requested = False
@@ -80,6 +88,38 @@ def kill_tree(roots: Iterable[int], include_roots: bool = True) -> list[int]:
         except (ProcessLookupError, PermissionError):
             pass
     return victims
+
+
+def die_with_parent() -> None:
+    """A pool worker's initializer: the worker is killed when the process that made the pool dies
+    (even by SIGKILL), so a rerun never races an orphan writing the same run (Linux; elsewhere the
+    run lock still prevents it). It ignores SIGINT: Ctrl-C is the pool owner's to handle (it kills
+    its workers), never a job's result. Its torch and OpenMP use one thread unless told otherwise."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+_MANAGER_JOIN_S = 30.0
+"""How long `stop_pool` waits for the pool's manager thread; it exits within milliseconds of its
+workers' deaths, and a stop must never hang on it."""
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started; kill the workers and every process they started; then wait
+    for the pool's manager thread to see them dead and close its wake-up pipe. `shutdown` forgets
+    that thread even when it does not wait for it, so a later `shutdown(wait=True)` would join
+    nothing: the thread would still be closing the pipe when the interpreter's exit hook writes
+    to it (CPython 3.11 does not guard that write: "Bad file descriptor" at exit, 1 exit in 8)."""
+    workers = list(getattr(pool, "_processes", None) or {})
+    manager = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    kill_tree(workers)
+    if manager is not None:
+        manager.join(timeout=_MANAGER_JOIN_S)
 
 
 def _on_sigint(signum: int, frame: FrameType | None) -> None:

@@ -14,6 +14,8 @@ measurement share episodes by accident and none shares them with training:
 - STRESS: a policy and the open-loop gait under the stress suite's perturbations beyond training
   (`spotbench stress`), the same seeds at every level of every family, so that each level is
   paired with the nominal and with the gait.
+- TRACKING: a steering policy and the commanded open-loop gait on the named commands of
+  spotbench.evaluate.tracking, each command on the same seeds, so that their tracking errors pair.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ HELD_OUT = 2_000_000
 STUDY = 3_000_000
 SIM2SIM = 4_000_000
 STRESS = 5_000_000
+TRACKING = 6_000_000
 
 
 def block(base: int, episodes: int) -> list[int]:

@@ -208,3 +208,16 @@ def test_the_env_applies_the_filtered_action():
             assert info["metrics"]["action_sq"] == pytest.approx(14 * alpha**2)
     finally:
         env.close()
+
+
+def test_with_commands_reset_and_step_infos_share_their_keys_and_carry_the_command():
+    env = gym.make("spotbench/SpotMicro-v0", commands=True)
+    try:
+        obs, reset_info = env.reset(seed=0)
+        _, _, _, _, step_info = env.step(env.action_space.sample())
+        assert reset_info.keys() == step_info.keys() and "command" in step_info
+        assert reset_info["metrics"].keys() == step_info["metrics"].keys()
+        assert reset_info["reward_terms"].keys() == step_info["reward_terms"].keys()
+        assert obs.shape == (19,)
+    finally:
+        env.close()

@@ -16,7 +16,7 @@ import pytest
 from procs import cli, files, interrupt, lock_holders, start, wait_for
 
 from spotbench.envs.config import EnvConfig
-from spotbench.study.executor import _die_with_parent, _stop
+from spotbench.interrupt import die_with_parent, stop_pool
 from spotbench.train.hyperparams import ARSParams
 from spotbench.train.spec import ars_update_cost
 
@@ -114,10 +114,10 @@ def _sleep(seconds: float) -> None:
 
 
 def test_a_stopped_pool_leaves_no_thread_for_the_exit_hook_to_race():
-    """After `_stop` the pool's manager thread has ended and closed its wake-up pipe. Left running,
+    """After `stop_pool` the pool's manager thread has ended and closed its wake-up pipe. Left running,
     it raced CPython 3.11's exit hook, which writes to that pipe unguarded: a "Bad file
     descriptor" traceback after "spotbench: interrupted" in about 1 exit in 8."""
-    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent)
+    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent)
     futures = [pool.submit(_sleep, 60.0) for _ in range(3)]
     deadline = time.monotonic() + 30
     while not all(f.running() for f in futures[:2]) and time.monotonic() < deadline:
@@ -125,6 +125,6 @@ def test_a_stopped_pool_leaves_no_thread_for_the_exit_hook_to_race():
     manager = pool._executor_manager_thread  # type: ignore[attr-defined]
     wakeup = pool._executor_manager_thread_wakeup  # type: ignore[attr-defined]
     assert manager is not None and manager.is_alive()
-    _stop(pool)
+    stop_pool(pool)
     assert not manager.is_alive() and wakeup._closed
     assert all(f.done() for f in futures)

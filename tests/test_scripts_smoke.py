@@ -18,6 +18,7 @@ SMOKE = {
     "benchmarks/engines_agree.py": ["--smoke"],
     "benchmarks/env_throughput_against.py": ["--smoke"],
     "benchmarks/sac_speed.py": ["--smoke"],
+    "benchmarks/training_bits.py": ["--smoke"],
     "benchmarks/training_speed.py": ["--smoke"],
     "scripts/ablation.py": ["--algo", "ppo", "--smoke"],
     "scripts/budget_passes_through.py": ["--smoke"],

@@ -1,6 +1,8 @@
 """`spotbench sim2sim PATH`: a policy in both physics engines on the same seeds, with the gap
 (spotbench/evaluate/sim2sim.py); given a study directory, every finished run of it that has no
-RUN/eval/sim2sim.json yet (spotbench/study/sim2sim.py), for the report's transfer section."""
+RUN/eval/sim2sim.json yet (spotbench/study/sim2sim.py), for the report's transfer section. A
+policy that takes a command (a '-steer' run) is also tracked on the named commands in both
+engines (--tracking-seeds, --commands)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from pathlib import Path
 from spotbench.commands.options import positive_float, positive_int
 from spotbench.errors import UsageError
 from spotbench.scenarios import TERRAINS
+from spotbench.steering import TRACKING_COMMANDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,6 +42,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--seconds", type=positive_float, help="episode length (default: the run's own; 10 s for an export alone)"
     )
+    p.add_argument(
+        "--tracking-seeds",
+        type=positive_int,
+        metavar="N",
+        help="a steering policy only: seeds per named command of its tracking in both engines (default: 8, the "
+        "tracking evaluation's; 10 commands x 8 seeds x 2 engines = 160 episodes per policy, as many for the gait)",
+    )
+    p.add_argument(
+        "--commands",
+        nargs="+",
+        metavar="NAME",
+        help=f"a steering policy only: the named commands to track (default: all): {', '.join(TRACKING_COMMANDS)}",
+    )
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the result, every episode included, here")
     p.set_defaults(func=run)
 
@@ -61,10 +77,25 @@ def run(args: argparse.Namespace) -> int:
                 f"{' '.join(given)}: a study ({args.path / SPEC_FILE}) is evaluated on each run's own terrain and "
                 "episode length, into RUN/eval/sim2sim.json; give one run's directory instead"
             )
-        written = sim2sim_study(args.path, args.episodes, log=lambda line: print(line, flush=True), progress=progress)
+        written = sim2sim_study(
+            args.path,
+            args.episodes,
+            log=lambda line: print(line, flush=True),
+            progress=progress,
+            tracking_seeds=args.tracking_seeds,
+            commands=args.commands,
+        )
         print(f"{len(written)} sim2sim results written; `spotbench report {args.path}` shows the transfer gap")
         return 0
-    result = sim2sim_path(args.path, args.episodes or 10, args.terrain, args.seconds, progress=progress)
+    result = sim2sim_path(
+        args.path,
+        args.episodes or 10,
+        args.terrain,
+        args.seconds,
+        progress=progress,
+        tracking_seeds=args.tracking_seeds,
+        commands=args.commands,
+    )
     if args.json is not None:
         write_json(args.json, result)
     print(format_sim2sim(result))

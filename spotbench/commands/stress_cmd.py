@@ -1,7 +1,9 @@
 """`spotbench stress PATH`: a policy and the open-loop gait under perturbations beyond training, each
 family at its nominal and increasing levels (spotbench/evaluate/stress.py); given a study
 directory, every finished run of it and each scenario's gait that has no eval/stress.json yet
-(spotbench/study/stress.py), for the report's robustness section."""
+(spotbench/study/stress.py), for the report's robustness section. A policy that takes a command
+(a '-steer' run) is judged by its tracking of named commands at every level instead
+(--tracking-seeds, --commands)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,8 @@ from pathlib import Path
 
 from spotbench.commands.options import positive_int
 from spotbench.errors import UsageError
+from spotbench.evaluate.stress_families import STRESS_COMMANDS
+from spotbench.steering import TRACKING_COMMANDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +32,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument(
-        "--episodes", type=positive_int, help="episodes per condition (default: 12 on flat ground, 20 on rough)"
+        "--episodes",
+        type=positive_int,
+        help="episodes per condition of a policy that takes no command (default: 12 on flat ground, 20 on rough)",
+    )
+    p.add_argument(
+        "--tracking-seeds",
+        type=positive_int,
+        metavar="N",
+        help="a steering policy only: seeds per named command in each condition (default: 3 on flat ground, 5 on "
+        "rough: 4 commands x 3 = 12 episodes per condition, a paper policy's count)",
+    )
+    p.add_argument(
+        "--commands",
+        nargs="+",
+        metavar="NAME",
+        help=f"a steering policy only: the named commands held (default: {' '.join(STRESS_COMMANDS)}); any of "
+        f"{', '.join(TRACKING_COMMANDS)}",
     )
     p.add_argument(
         "--families",
@@ -63,23 +83,30 @@ def run(args: argparse.Namespace) -> int:
         if args.json is not None:
             raise UsageError(f"--json: a study ({args.path / SPEC_FILE}) is written to each RUN/eval/{RESULT_FILE}")
         if args.dry_run:
-            targets = study_targets(args.path, args.episodes, families, log=lambda line: None)
-            jobs = all_jobs(targets)
-            print(
-                _cost(
-                    len(targets), len(jobs), sum(len(j.seeds) for j in jobs), estimate_seconds(jobs, workers), workers
-                )
+            targets = study_targets(
+                args.path, args.episodes, families, lambda line: None, args.tracking_seeds, args.commands
             )
+            jobs = all_jobs(targets)
+            episodes = sum(j.episodes for j in jobs)
+            print(_cost(len(targets), len(jobs), episodes, estimate_seconds(jobs, workers), workers))
             return 0
-        written = stress_study(args.path, args.episodes, families, workers, log=lambda line: print(line, flush=True))
+        written = stress_study(
+            args.path,
+            args.episodes,
+            families,
+            workers,
+            log=lambda line: print(line, flush=True),
+            tracking_seeds=args.tracking_seeds,
+            commands=args.commands,
+        )
         print(f"{len(written)} stress results written; `spotbench report {args.path}` shows the robustness section")
         return 0
     if args.dry_run:
-        _, policy_jobs, gait_jobs = walker_jobs(args.path, args.episodes, families)
+        _, policy_jobs, gait_jobs = walker_jobs(args.path, args.episodes, families, args.tracking_seeds, args.commands)
         jobs = [*policy_jobs, *gait_jobs]
-        print(_cost(2, len(jobs), sum(len(j.seeds) for j in jobs), estimate_seconds(jobs, workers), workers))
+        print(_cost(2, len(jobs), sum(j.episodes for j in jobs), estimate_seconds(jobs, workers), workers))
         return 0
-    result = stress_path(args.path, args.episodes, families, workers)
+    result = stress_path(args.path, args.episodes, families, workers, args.tracking_seeds, args.commands)
     out = args.json or (args.path / "eval" / RESULT_FILE if (args.path / "config.json").is_file() else None)
     if out is not None:
         write_json(out, result)

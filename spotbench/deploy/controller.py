@@ -7,6 +7,12 @@ rate, from sensor readings to joint targets to servo pulse widths.
     q = c.step(obs)                         # (12,) joint targets (rad), gait advanced by control_dt
     us = c.pulse_widths(q)                  # (12,) servo pulses (µs), inside the calibrated limits
 
+A steering export (trained with commands, issue 41) also takes a body-velocity command beside the
+sensors: `c.set_command((vx, vy, wz))` before `observation`, clipped to the trained ranges
+(controller.json's observation segment "command"; `c.clipped_commands` counts the clipped ones);
+the observation then carries it, and `step` steers the gait to the command its observation holds,
+as the simulator does. An export without commands takes none and acts exactly as before.
+
 The gait and IK are spotbench.gait and spotbench.robot themselves, not a copy: the robot runs the
 very code the policy was trained with, built from the GaitConfig stored at export time.
 """
@@ -25,8 +31,12 @@ from spotbench.deploy.calibration import JOINT_NAMES, Calibration
 from spotbench.deploy.policy import MlpPolicy
 from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, BezierGait, GaitConfig
+from spotbench.gait.command import Command
 from spotbench.robot import spec as robot
 from spotbench.robot.kinematics import legs_ik
+
+OWN_SOURCES = ("gait", "command")
+"""Observation segments the controller fills itself: its gait's values, and the command it was given."""
 
 
 def robot_parameters() -> dict[str, Any]:
@@ -92,7 +102,7 @@ class Controller:
         except (KeyError, TypeError, AttributeError) as exc:
             raise ExportError(f"{SPEC_FILE} is incomplete or malformed: {type(exc).__name__} {exc}") from None
         self.observation_dim = sum(size for _, size, _ in self._segments)
-        own = {name for name, _, source in self._segments if source == "gait"}
+        own = {name for name, _, source in self._segments if source in OWN_SOURCES}
         if own - set(self._gait_values()):
             raise ExportError(
                 f"{SPEC_FILE}: observation values {sorted(own - set(self._gait_values()))} "
@@ -112,6 +122,32 @@ class Controller:
         self._lower = np.array(spec["robot"]["joint_lower"])
         self._upper = np.array(spec["robot"]["joint_upper"])
         self.last_action = np.zeros(ACTION_DIM)
+        self._command_slice, self.command_ranges = _command_segment(layout)
+        self.command = Command()
+        """The command in force (after clipping to the trained ranges)."""
+        self.clipped_commands = 0
+        """How many commands given so far lay outside the trained ranges and were clipped to them."""
+
+    @property
+    def takes_command(self) -> bool:
+        """Whether the policy was trained to follow a velocity command (a steering export)."""
+        return self._command_slice is not None
+
+    def set_command(self, command: Command | tuple[float, float, float] | np.ndarray) -> Command:
+        """Steer to `command` (vx m/s forward, vy m/s left, wz rad/s counter-clockwise) from the next
+        step: clipped to the trained ranges (counted in clipped_commands), put into the observation
+        and given to the gait. Returns the command in force. ValueError for an export that takes no
+        command, or a command that is not three finite numbers."""
+        if self.command_ranges is None:
+            raise ValueError("this export was trained without commands: its policy takes none")
+        asked = Command.of([float(v) for v in np.asarray(command, dtype=float).reshape(-1)])
+        low, high = (np.array(bound) for bound in zip(*self.command_ranges))
+        clipped = Command(*np.clip(np.array(asked), low, high).tolist())
+        if clipped != asked:
+            self.clipped_commands += 1
+        self.command = clipped
+        self.gait.set_command(clipped)
+        return clipped
 
     @classmethod
     def load(cls, directory: Path | str, calibration: Path | str | None = None) -> Controller:
@@ -125,11 +161,16 @@ class Controller:
         return cls(spec, policy, Calibration.load(Path(calibration) if calibration else directory / CALIBRATION_FILE))
 
     # --- the control loop ---------------------------------------------------------------------
-    def reset(self) -> np.ndarray:
+    def reset(self, command: Command | tuple[float, float, float] | None = None) -> np.ndarray:
         """Gait clock to its start; returns the joint targets of the first pose (the stand the
-        simulated robot starts every episode in): send them, and let the robot settle, first."""
+        simulated robot starts every episode in): send them, and let the robot settle, first. A
+        steering export starts with `command` (default: stand still), as SpotMicroEnv.reset."""
         self.gait.reset()
         self.last_action = np.zeros(ACTION_DIM)
+        if self.takes_command:
+            self.set_command(Command() if command is None else command)
+        elif command is not None:
+            raise ValueError("this export was trained without commands: its policy takes none")
         return self._env_path(None)
 
     def observation(self, **readings: np.ndarray) -> np.ndarray:
@@ -137,12 +178,12 @@ class Controller:
         controller.json), with the values the controller makes itself (leg phases) filled in and
         every value saturated at its sensor's full scale, as in the simulator."""
         own = self._gait_values()
-        wanted = {name for name, _, source in self._segments if source != "gait"}
+        wanted = {name for name, _, source in self._segments if source not in OWN_SOURCES}
         if set(readings) != wanted:
             raise ValueError(f"observation needs the readings {sorted(wanted)}, got {sorted(readings)}")
         parts = []
         for name, size, source in self._segments:
-            value = own[name]() if source == "gait" else np.asarray(readings[name], dtype=float).reshape(-1)
+            value = own[name]() if source in OWN_SOURCES else np.asarray(readings[name], dtype=float).reshape(-1)
             if value.shape != (size,):
                 raise ValueError(f"reading {name!r} must have {size} values, got {value.size}")
             parts.append(value)
@@ -154,7 +195,7 @@ class Controller:
         have read, cut out of a full observation (a recorded or simulated one)."""
         out, start = {}, 0
         for name, size, source in self._segments:
-            if source != "gait":
+            if source not in OWN_SOURCES:
                 out[name] = np.asarray(obs[start : start + size])
             start += size
         return out
@@ -170,8 +211,11 @@ class Controller:
         return self.policy(x)
 
     def step(self, obs: np.ndarray) -> np.ndarray:
-        """(12,) joint targets (rad) for this control period: act, then advance the gait."""
+        """(12,) joint targets (rad) for this control period: act, then advance the gait (steered
+        to the command the observation holds, for a steering export)."""
         self.last_action = self.act(obs)
+        if self._command_slice is not None:
+            self.set_command(np.asarray(obs)[self._command_slice])
         return self._env_path(self.last_action)
 
     def pulse_widths(self, q: np.ndarray) -> np.ndarray:
@@ -196,4 +240,20 @@ class Controller:
 
     def _gait_values(self) -> dict[str, Callable[[], np.ndarray]]:
         """Observation values the controller makes itself, by segment name."""
-        return {"leg_phases": lambda: self.gait.leg_phases, "last_action": lambda: self._applied.copy()}
+        return {
+            "leg_phases": lambda: self.gait.leg_phases,
+            "last_action": lambda: self._applied.copy(),
+            "command": lambda: np.array(self.command, dtype=float),
+        }
+
+
+def _command_segment(layout: dict[str, Any]) -> tuple[slice | None, tuple[tuple[float, float], ...] | None]:
+    """Where the command sits in the observation and its trained ranges; (None, None) without one."""
+    start = 0
+    for segment in layout["segments"]:
+        size = len(segment["values"])
+        if segment["source"] == "command":
+            ranges = tuple((float(lo), float(hi)) for lo, hi in segment["ranges"])
+            return slice(start, start + size), ranges
+        start += size
+    return None, None

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
-from spotbench.envs.config import REWARD_TERMS
+from spotbench.envs.config import reward_term_names
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.robot import spec
 
@@ -54,12 +55,18 @@ class EpisodeMetrics:
 
 
 def run_episode(
-    env: SpotMicroEnv, policy: Policy, seed: int | None = None, frames: list | None = None
+    env: SpotMicroEnv,
+    policy: Policy,
+    seed: int | None = None,
+    frames: list | None = None,
+    options: dict[str, Any] | None = None,
+    on_step: Callable[[dict], None] | None = None,
 ) -> EpisodeMetrics:
     """Run one episode to termination or truncation. With `frames`, rendered images are appended
-    (env must have render_mode='rgb_array')."""
-    obs, _ = env.reset(seed=seed)
-    terms = dict.fromkeys(REWARD_TERMS, 0.0)
+    (env must have render_mode='rgb_array'); `options` go to reset (e.g. a fixed command);
+    `on_step` sees every step's info (e.g. to average the achieved velocity of a command)."""
+    obs, _ = env.reset(seed=seed, options=options)
+    terms = dict.fromkeys(reward_term_names(env.config), 0.0)
     total = acc = energy = posture = slip = work = 0.0
     stance = 0
     steps = 0
@@ -80,6 +87,8 @@ def run_episode(
         work += m["mech_power"] * env.dt
         if frames is not None:
             frames.append(env.render())
+        if on_step is not None:
+            on_step(info)
         if terminated or truncated:
             fell = bool(info["fell"])
             break

@@ -7,8 +7,15 @@ Observation (float32), in this order:
   foot contacts FL FR BL BR (0/1)         switches, noisy; absent without contact    (4)
   [joint angles (12), joint speeds (12)]  only with joint_observations (a deviation)
   [previous action (14)]                  only with last_action_observation (a deviation)
+  [command vx, vy, wz (3)]                only with commands (issue 41): m/s, m/s, rad/s, the
+                                          command asked for, bounded by the training ranges
 Action: Box(-1, 1, (14,)), see spotbench.gait.bezier. Out-of-range values are clipped; a
 non-finite value raises ValueError naming its index.
+
+With commands on (EnvConfig.commands, docs/steering.md) the gait steers to the command, the
+reward tracks it (CommandConfig: tracking terms instead of eq. 5's forward term) and the info
+carries the command and the achieved body velocity; with commands off nothing of this runs, and
+the environment computes exactly what it did before commands existed.
 """
 
 from __future__ import annotations
@@ -20,15 +27,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from spotbench.envs.config import REWARD_TERMS, EnvConfig, TerminationConfig, scenario
+from spotbench.envs.commands import CommandSchedule, command_metrics
+from spotbench.envs.config import EnvConfig, TerminationConfig, reward_term_names, scenario
 from spotbench.envs.delays import DelayLine, StuckReadings
 from spotbench.fused import sum_of_squares
 from spotbench.gait.action_filter import ActionFilter
 from spotbench.gait.bezier import ACTION_DIM, NUM_LEGS, BezierGait
+from spotbench.gait.command import COMMAND_DIM, Command
 from spotbench.robot import spec
 from spotbench.robot.kinematics import hip_to_body, legs_ik, stand_feet
 from spotbench.sim import randomization
 from spotbench.sim.engine import make_world
+from spotbench.sim.heightfield import field_extent
 from spotbench.sim.perturbations import PERTURBATION_STREAM, Pushes, physics_draw, scaled_noise, scaled_terrain
 from spotbench.sim.sensors import Imu, read_contacts, roll_pitch
 from spotbench.sim.state import RobotState
@@ -39,11 +49,19 @@ PAPER_OBS_DIM = IMU_DIM + 2 * NUM_LEGS
 NOMINAL_FOOT_FRICTION = 1.0
 _STAND_FEET_XY = [(float(x), float(y)) for x, y, _ in hip_to_body(stand_feet())]
 """Where the feet stand at the spawn point: the spawn height clears the ground under them."""
+EDGE_MARGIN = 0.4
+"""With commands on, an episode on rough ground is truncated (not a fall) when the body centre
+comes this close (m) to the height field's edge: half the body (0.14 m) plus a leg's reach ahead
+(0.17 m) and some. A steered robot may walk anywhere (0.3 m/s for 10 s is 3 m), and the field
+ends 1.5 m to either side; the paper's task walks +x, 8 m of ground ahead, and never needs it."""
 
 
-def observation_dim(contact_sensing: bool, joint_observations: bool, last_action: bool = False) -> int:
+def observation_dim(
+    contact_sensing: bool, joint_observations: bool, last_action: bool = False, commands: bool = False
+) -> int:
     """Length of the observation vector for a sensing configuration."""
-    return len(observation_bounds(contact_sensing, joint_observations, last_action)[0])
+    ranges = ((0.0, 0.0),) * COMMAND_DIM if commands else None
+    return len(observation_bounds(contact_sensing, joint_observations, last_action, ranges)[0])
 
 
 GYRO_FULL_SCALE = np.radians(2000.0)
@@ -53,9 +71,13 @@ JOINT_SPEED_FULL_SCALE = 100.0
 
 
 def observation_bounds(
-    contact_sensing: bool, joint_observations: bool, last_action: bool = False
+    contact_sensing: bool,
+    joint_observations: bool,
+    last_action: bool = False,
+    command_ranges: tuple[tuple[float, float], ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-value bounds of the observation: the sensors' full-scale ranges."""
+    """Per-value bounds of the observation: the sensors' full-scale ranges; with command_ranges
+    ((low, high) of vx, vy, wz: CommandConfig.ranges), the command's training ranges last."""
     high = [np.pi, np.pi / 2] + [GYRO_FULL_SCALE] * 3 + [ACCEL_FULL_SCALE] * 3
     low = [-v for v in high] + [0.0] * NUM_LEGS
     high += [1.0] * NUM_LEGS
@@ -68,6 +90,9 @@ def observation_bounds(
     if last_action:
         low += [-1.0] * ACTION_DIM
         high += [1.0] * ACTION_DIM
+    if command_ranges is not None:
+        low += [float(lo) for lo, _ in command_ranges]
+        high += [float(hi) for _, hi in command_ranges]
     return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
 
@@ -131,13 +156,19 @@ def _info(terms: dict[str, float], metrics: dict[str, float], fell: bool, joint_
 
 def _sensor_mask(config: EnvConfig) -> np.ndarray:
     """Which observation values are sensor readings (what a stuck sensor holds): all but the gait's
-    own phase clock and the previous action, which the controller knows without sensing."""
+    own phase clock, the previous action and the command, which the controller knows without
+    sensing."""
     mask = np.ones(
-        observation_dim(config.contact_sensing, config.joint_observations, config.last_action_observation), bool
+        observation_dim(
+            config.contact_sensing, config.joint_observations, config.last_action_observation, config.commands
+        ),
+        bool,
     )
     mask[IMU_DIM : IMU_DIM + NUM_LEGS] = False
+    end = mask.size - (COMMAND_DIM if config.commands else 0)
     if config.last_action_observation:
-        mask[-ACTION_DIM:] = False
+        mask[end - ACTION_DIM : end] = False
+    mask[end:] = False
     return mask
 
 
@@ -176,7 +207,12 @@ class SpotMicroEnv(gym.Env):
         self.gait = BezierGait(cfg.gait)
         self.action_filter = ActionFilter(cfg.gait.action_filter_hz, cfg.control_dt, ACTION_DIM)
         self.imu = Imu(scaled_noise(cfg.noise, p.imu_noise_scale))
-        low, high = observation_bounds(cfg.contact_sensing, cfg.joint_observations, cfg.last_action_observation)
+        low, high = observation_bounds(
+            cfg.contact_sensing,
+            cfg.joint_observations,
+            cfg.last_action_observation,
+            cfg.command_config.ranges if cfg.commands else None,
+        )
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
@@ -194,6 +230,9 @@ class SpotMicroEnv(gym.Env):
         )
         self._pushes = Pushes(p) if p.push_impulse else None
         self._perturbation_rng = np.random.default_rng()
+        # Steering (issue 41): built only with commands on, with its own generator.
+        self._commands = CommandSchedule(cfg.command_config, self.gait.limits, cfg.control_dt) if cfg.commands else None
+        self._reward_terms = reward_term_names(cfg)
 
     # --- introspection ----------------------------------------------------------------------
     def physics_params(self) -> dict[str, Any]:
@@ -201,11 +240,35 @@ class SpotMicroEnv(gym.Env):
         -> value, -1 the base), battery_voltage (V), motor_damping (N·m·s/rad)."""
         return self._draw.as_dict()
 
+    @property
+    def command(self) -> Command | None:
+        """The velocity command in force (vx m/s, vy m/s, wz rad/s), None with commands off."""
+        return None if self._commands is None else self._commands.command
+
+    def set_command(self, command: Command | tuple[float, float, float]) -> None:
+        """Ask for `command` (vx m/s forward, vy m/s left, wz rad/s counter-clockwise) from the next
+        step until the next call or reset, without resampling: what a timed sequence or an operator
+        does. The observation shows it from the next step on; the gait approaches it at its
+        slew-rate limits. ValueError with commands off or for a bad command."""
+        if self._commands is None:
+            raise ValueError("this environment takes no command: make it with commands=True")
+        command = Command.of(command)
+        self._commands.hold(command)
+        self.gait.set_command(command)
+
     # --- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """New episode: new terrain heights and physics draw, robot at rest in the gait's first
-        pose. options: `orientation` (base quaternion x y z w) and `position` override the spawn.
-        The info has the same keys as a step's, with zero reward terms."""
+        pose. options: `orientation` (base quaternion x y z w) and `position` override the spawn;
+        with commands on, `command` (vx, vy, wz) holds one command for the whole episode (else
+        they are drawn, CommandConfig). The info has the same keys as a step's, with zero reward
+        terms."""
+        options = options or {}
+        fixed = None
+        if "command" in options:
+            if self._commands is None:
+                raise ValueError("options['command'] needs an environment made with commands=True")
+            fixed = Command.of(options["command"])
         super().reset(seed=seed)
         rng, cfg, world = self.np_random, self.config, self.world
         world.terrain.regenerate(rng)
@@ -214,10 +277,11 @@ class SpotMicroEnv(gym.Env):
             self._draw = physics_draw(self._draw, cfg.perturbations)
         world.apply_physics(self._draw)
         self.gait.reset()
+        if self._commands is not None:
+            self.gait.set_command(self._commands.reset(seed, fixed))
         self.action_filter.reset()
         zero = np.zeros(ACTION_DIM)
         angles = legs_ik(self.gait.foot_targets(zero))
-        options = options or {}
         ground = max(world.terrain.height_at(x, y) for x, y in _STAND_FEET_XY)
         position = np.asarray(
             options.get("position", [0.0, 0.0, ground + spec.STAND_FOOT_HEIGHT + spec.FOOT_RADIUS + 0.003]), dtype=float
@@ -239,7 +303,11 @@ class SpotMicroEnv(gym.Env):
             self._pushes.reset(self._perturbation_rng)
         metrics = step_metrics(self._state, self._context(self._state, zero, 0.0))
         metrics["action_change_sq"] = metrics["terminated"] = 0.0
-        return obs, _info(dict.fromkeys(REWARD_TERMS, 0.0), metrics, False, False)
+        info = _info(dict.fromkeys(self._reward_terms, 0.0), metrics, False, False)
+        if self._commands is not None:
+            metrics.update(command_metrics(self._state, self._commands.command))
+            info["command"] = self._commands.command
+        return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=float).reshape(-1)
@@ -270,16 +338,29 @@ class SpotMicroEnv(gym.Env):
         terminated = fell or joint_violation
         metrics["terminated"] = float(terminated)
         terms = cfg.reward.terms(metrics)
+        command = None
+        if self._commands is not None:
+            command = self._commands.command
+            metrics.update(command_metrics(state, command))
+            del terms["forward"]
+            terms = {**cfg.command_config.terms(metrics), **terms}
+            if self._commands.after_step():  # the next command: in this step's observation
+                self.gait.set_command(self._commands.command)
         reward = float(sum(terms.values()))
-        truncated = (not terminated) and self._steps >= cfg.horizon
+        truncated = (not terminated) and (self._steps >= cfg.horizon or (command is not None and self._at_edge(state)))
         lin_acc = (state.linear_velocity - previous.linear_velocity) / self.dt
-        return (
-            self._perceived(self._observe(state, lin_acc)),
-            reward,
-            terminated,
-            truncated,
-            _info(terms, metrics, fell, joint_violation),
-        )
+        info = _info(terms, metrics, fell, joint_violation)
+        if command is not None:
+            info["command"] = command
+        return self._perceived(self._observe(state, lin_acc)), reward, terminated, truncated, info
+
+    def _at_edge(self, state: RobotState) -> bool:
+        """Whether the body centre is within EDGE_MARGIN of the rough ground's edge (flat: never)."""
+        if self.config.terrain.kind == "flat":
+            return False
+        x_low, x_high, y_half = field_extent(self.config.terrain)
+        x, y = float(state.position[0]), float(state.position[1])
+        return not (x_low + EDGE_MARGIN < x < x_high - EDGE_MARGIN and abs(y) < y_half - EDGE_MARGIN)
 
     def _context(self, previous: RobotState, action: np.ndarray, work: float) -> StepContext:
         x, y = float(self._state.position[0]), float(self._state.position[1])
@@ -297,6 +378,8 @@ class SpotMicroEnv(gym.Env):
             parts += [state.joint_angles, state.joint_speeds]
         if cfg.last_action_observation:
             parts.append(self._action)
+        if self._commands is not None:
+            parts.append(np.array(self._commands.command))
         obs = np.concatenate(parts).astype(np.float32)
         np.clip(obs, self._obs_low, self._obs_high, out=obs)
         return obs

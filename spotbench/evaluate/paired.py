@@ -9,10 +9,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from spotbench.envs.rollout import Policy, evaluate_policy, open_loop_policy
 from spotbench.envs.spot_env import SpotMicroEnv
+from spotbench.pairing import paired_difference
 
 
 @dataclass(frozen=True)
@@ -42,14 +42,6 @@ class PairedResult:
 def open_loop_returns(env: SpotMicroEnv, seeds: list[int]) -> np.ndarray:
     """The open-loop gait's episode returns on `seeds`."""
     return np.array([m.episode_return for m in evaluate_policy(env, open_loop_policy(), seeds)])
-
-
-def paired_difference(values: ArrayLike, reference: ArrayLike) -> tuple[float, float]:
-    """Mean over seeds of values minus reference, paired seed by seed, and its standard error
-    (sample std / sqrt(n); infinite for one seed, so that nothing is called learned on one)."""
-    diff = np.asarray(values, dtype=float) - np.asarray(reference, dtype=float)
-    se = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("inf")
-    return float(diff.mean()), se
 
 
 def paired_comparison(

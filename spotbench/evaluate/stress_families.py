@@ -18,6 +18,10 @@ NOMINAL = "nominal"
 ROUGH = "rough_ground"
 """The family that changes the terrain kind as well as the amplitude (flat-trained policies)."""
 ENGINE = "engine"
+STRESS_COMMANDS = ("forward-fast", "left", "turn-left", "arc-right")
+"""The named commands (spotbench.steering.TRACKING_COMMANDS) a steering policy is stressed on, each
+held for an episode: one along each axis (the fastest forward, which weak servos and a low battery
+limit first; sideways; turning in place) and one arc that combines them, turning the other way."""
 
 
 @dataclass(frozen=True)

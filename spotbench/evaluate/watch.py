@@ -18,22 +18,26 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from spotbench.deploy.bundle import SPEC_FILE as EXPORT_SPEC_FILE
 from spotbench.deploy.controller import Controller, gait_config
-from spotbench.envs.config import EnvConfig, run_engine, scenario
+from spotbench.envs.config import CommandConfig, EnvConfig, run_engine, scenario
 from spotbench.envs.rollout import EpisodeMetrics, Policy, open_loop_policy, run_episode
 from spotbench.envs.spot_env import SpotMicroEnv
 from spotbench.errors import UsageError
 from spotbench.fileio import atomic_path, read_json
+from spotbench.gait.command import COMMAND_DIM, Command, CommandSequence
 from spotbench.sim.config import DEFAULT_ENGINE
 
 OPEN_LOOP = "open-loop gait"
@@ -54,15 +58,23 @@ class Walker:
     controller: Controller | None = None
     engine: str = DEFAULT_ENGINE
     """The physics engine the policy was trained in (spotbench.sim.config.ENGINES)."""
+    commands: CommandConfig | None = None
+    """A steering policy's commands (its export's), None for a policy that takes none."""
+
+    @property
+    def takes_command(self) -> bool:
+        return self.commands is not None
 
     def env_config(
         self, terrain: str = "flat", randomize: bool = True, seconds: float | None = None, engine: str | None = None
     ) -> EnvConfig:
         """The environment this policy walks in, on `terrain`, for episodes of `seconds`, in
         `engine` (default: the one it was trained in)."""
-        overrides = {}
+        overrides: dict[str, object] = {}
         if self.controller is not None:
             overrides = {"gait": gait_config(self.controller.spec["gait"]), "control_dt": self.controller.control_dt}
+        if self.commands is not None:
+            overrides.update(commands=True, command_config=self.commands)
         try:
             config = scenario(
                 terrain,
@@ -78,6 +90,15 @@ class Walker:
         if seconds is not None:
             config = replace(config, horizon=max(1, int(round(seconds / config.control_dt))))
         return config
+
+
+def command_config(values: dict[str, object]) -> CommandConfig:
+    """A steering export's CommandConfig (dataclasses.asdict's record, lists for tuples); a
+    one-line error for one this spotbench cannot read."""
+    try:
+        return CommandConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"the export's commands are not this spotbench's: {exc}") from None
 
 
 def open_loop(contact_sensing: bool = True, engine: str = DEFAULT_ENGINE) -> Walker:
@@ -101,6 +122,7 @@ def from_controller(controller: Controller, engine: str | None = None) -> Walker
         last_action_observation="last_action" in segments,
         controller=controller,
         engine=str(engine or source.get("engine") or DEFAULT_ENGINE),
+        commands=command_config(controller.spec["commands"]) if controller.takes_command else None,
     )
 
 
@@ -180,10 +202,14 @@ def walk_episodes(
     frames: list[np.ndarray] | None = None,
     gui: bool = False,
     engine: str | None = None,
+    commands: CommandSequence | None = None,
+    on_step: Callable[[int, dict], None] | None = None,
 ) -> list[EpisodeMetrics]:
     """`episodes` episodes of `seconds` on seeds seed, seed+1, ..., in `engine` (default: the one
     the policy was trained in); with `frames`, the first episode's images (every
-    GIF_FRAME_STRIDE-th step); with `gui`, in the engine's window, in real time."""
+    GIF_FRAME_STRIDE-th step); with `gui`, in the engine's window, in real time. With `commands`
+    (a timed sequence, spotbench.gait.command; the walker's environment must take commands),
+    every episode follows it (`scheduled`); `on_step(episode, info)` sees every step's info."""
     if gui:
         check_display()
     config = walker.env_config(terrain, randomize, seconds, engine)
@@ -206,10 +232,47 @@ def walk_episodes(
             policy = _real_time(env, walker.policy) if gui else walker.policy
             if frames is not None and i == 0:
                 policy = _filmed(env, policy, frames)
-            rows.append(run_episode(env, policy, seed=seed + i))
+            options = None
+            if commands is not None:
+                policy, options = scheduled(env, policy, commands), {"command": commands[0][1]}
+            hook = None if on_step is None else functools.partial(on_step, i)
+            rows.append(run_episode(env, policy, seed=seed + i, options=options, on_step=hook))
     finally:
         env.close()
     return rows
+
+
+def schedule_steps(schedule: CommandSequence, dt: float) -> list[tuple[int, Command]]:
+    """(control step, command) of a timed sequence: each entry starts at the step nearest to its
+    time, the first at step 0."""
+    return [(int(round(start / dt)), command) for start, command in schedule]
+
+
+def scheduled(env: gym.Env, policy: Policy, schedule: CommandSequence) -> Policy:
+    """The policy, with the environment's command set from `schedule` (spotbench.gait.command) as
+    the episode goes: before step k (k = round(t / dt) of an entry at t s) the env's set_command
+    gets the entry's command, and the observation handed to the policy for that step carries it
+    already (its last COMMAND_DIM values, clipped to their bounds as the env clips them), as
+    when the env itself draws a new command: the policy and the gait see it from the same step.
+    The first entry is the reset's: reset with options={"command": schedule[0][1]}. One wrapper
+    per episode (it counts steps)."""
+    target = env.unwrapped
+    if not isinstance(target, SpotMicroEnv) or not isinstance(target.observation_space, gym.spaces.Box):
+        raise TypeError(f"a command schedule needs a SpotMicroEnv, got {type(target).__name__}")
+    starts = dict(schedule_steps(schedule, target.dt)[1:])
+    low, high = target.observation_space.low[-COMMAND_DIM:], target.observation_space.high[-COMMAND_DIM:]
+    count = [0]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        command = starts.get(count[0])
+        if command is not None:
+            target.set_command(command)
+            obs = np.array(obs, copy=True)
+            obs[-COMMAND_DIM:] = np.clip(np.array(command, dtype=obs.dtype), low, high)
+        count[0] += 1
+        return policy(obs)
+
+    return act
 
 
 def _filmed(env: SpotMicroEnv, policy: Policy, frames: list[np.ndarray]) -> Policy:

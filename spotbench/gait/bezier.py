@@ -24,15 +24,42 @@ The 14 action values, each in [-1, 1] and two-sided (prior art could only lower 
            that a shift of the whole swing curve. The same shift is applied to the stance sweep, so
            the foot path stays continuous: the residual is a foot-placement offset.
 With a zero action the generator is the nominal open-loop trot.
+
+Steering (issue 41, `set_command`): with a body-velocity command (spotbench.gait.command) the
+stance no longer sweeps a fixed stride along x but integrates: each stance foot moves at minus
+the body's velocity at that foot, -(v + w x r), and each swing lands it ahead by half the coming
+stance's travel, so that the stance is centred on the neutral foot (the geometry, and the limits
+of what may be asked, are spotbench.gait.steer's). The command the gait follows is slew-rate
+limited (command_accel, command_yaw_accel) and the foot positions are state, so neither a start,
+a stop nor a change of command makes a foot target jump. The action keeps its meaning on top:
+timing scales the phase rate, hence cadence and speed together (as it does for the fixed
+stride), clearance the swing height, the residuals shift each foot. Without a command (None, the
+paper's task) the gait is the fixed stride, computed by the same code as before steering
+existed, bit for bit, its start-up ramp included.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from spotbench.gait.command import Command
+from spotbench.gait.curves import cubic_bezier
+from spotbench.gait.steer import (
+    NEUTRAL_FEET_XY,
+    CommandLimits,
+    command_limits,
+    foot_velocity,
+    ground_point_after,
+    swing_horizontal,
+    swing_vertical,
+    touchdown_point,
+)
 from spotbench.robot import spec
+
+__all__ = ["ACTION_DIM", "NUM_LEGS", "TROT_OFFSETS", "BezierGait", "Command", "GaitConfig", "cubic_bezier"]
 
 NUM_LEGS = len(spec.LEG_NAMES)
 ACTION_DIM = 2 + 3 * NUM_LEGS
@@ -43,9 +70,10 @@ TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])
 
 @dataclass(frozen=True)
 class GaitConfig:
-    """Nominal trot of the real SpotMicro. 0.5 s period (2 Hz steps, which DS3218 servos follow
-    with margin: the swing's peak joint speed stays under half the no-load speed), 8 cm stride
-    (0.32 m/s if nothing slipped), 4 cm clearance over a 30 cm-long robot."""
+    """Nominal trot of the real SpotMicro. 0.5 s period (2 Hz steps, which DS3218 servos follow:
+    the swing's peak joint speed, 6.8 rad/s, stays under their no-load speed on an empty battery,
+    7.58 rad/s; spotbench.gait.steer), 8 cm stride (0.32 m/s if nothing slipped), 4 cm clearance
+    over a 30 cm-long robot."""
 
     period: float = 0.5
     stride: float = 0.08
@@ -62,6 +90,19 @@ class GaitConfig:
     startup: float = 1.0
     """Seconds over which the stride grows from 0 to full after a reset. Starting at full stride
     from a standstill kicks the robot into a 20 degree turn in its first step; real robots ramp."""
+    command_accel: float = 0.4
+    """Slew-rate limit (m/s^2) of the forward and lateral speed the steered gait follows: a new
+    command is approached at this rate. The fixed stride's start-up ramp (0 to 0.32 m/s in 1 s,
+    0.32 m/s^2) was set because a full stride from rest kicks a 20 degree turn; this is that
+    foot acceleration rounded up, for every change of command (0 to 0.3 m/s in 0.75 s)."""
+    command_yaw_accel: float = 2.5
+    """Slew-rate limit (rad/s^2) of the yaw rate the steered gait follows: the same 0.4 m/s^2 at
+    the feet, 0.149 m from the body centre (0 to 1 rad/s in 0.4 s)."""
+    lift_travel: float = 0.01
+    """Steered gait only: a swing whose foot travels less than this (m) lifts only that fraction
+    of the clearance, so a zero command stands on four feet instead of stepping in place (0 lifts
+    always, stepping in place). Standing holds position and heading better, measured by
+    benchmarks/command_envelope.py (docs/steering.md)."""
 
     def __post_init__(self) -> None:
         if not (self.period > 0 and self.stride >= 0 and self.clearance >= 0 and 0 < self.swing_fraction < 1):
@@ -70,27 +111,170 @@ class GaitConfig:
             raise ValueError(f"action_filter_hz must be >= 0, got {self.action_filter_hz}")
         if not (0 <= self.timing_range < 1 and 0 <= self.clearance_range <= 1):
             raise ValueError("timing_range must be in [0, 1) and clearance_range in [0, 1]")
+        if not (self.command_accel > 0 and self.command_yaw_accel > 0 and self.lift_travel >= 0):
+            raise ValueError(
+                f"command_accel and command_yaw_accel must be > 0 and lift_travel >= 0, got "
+                f"{self.command_accel}, {self.command_yaw_accel}, {self.lift_travel}"
+            )
 
+    @property
+    def stance_time(self) -> float:
+        """Seconds a foot stays on the ground per cycle at zero timing action."""
+        return (1.0 - self.swing_fraction) * self.period
 
-def cubic_bezier(p0: float, p1: float, p2: float, p3: float, s: float) -> float:
-    """Eq. 1 for one coordinate: sum_k C(3,k) (1-s)^(3-k) s^k P_k."""
-    t = 1.0 - s
-    return t * t * t * p0 + 3.0 * t * t * s * p1 + 3.0 * t * s * s * p2 + s * s * s * p3
+    @property
+    def nominal_speed(self) -> float:
+        """The fixed stride's forward speed if nothing slipped (m/s): stride over stance time."""
+        return self.stride / self.stance_time
 
 
 class BezierGait:
-    """Phase clock and foot-trajectory generator for the four legs."""
+    """Phase clock and foot-trajectory generator for the four legs: the paper's fixed stride, or
+    with `set_command` the steered gait (module docstring)."""
 
     def __init__(self, config: GaitConfig = GaitConfig()) -> None:
         self.config = config
         self.phase = 0.0
         self.elapsed = 0.0
         self._neutral_list = [spec.stand_foot_position(leg).tolist() for leg in range(NUM_LEGS)]
+        self._target: Command | None = None
+        """The command asked for (inside the limits), or None: the fixed stride."""
+        self._steering = False
+        """Whether the steered code path runs: from set_command on, until a reset without command."""
+        self._current = Command()
+        """The command the feet follow now: the target, approached at the slew-rate limits."""
+        self._offsets = [[0.0, 0.0] for _ in range(NUM_LEGS)]
+        """Steered path: each stance foot's horizontal offset from its neutral foot (body axes), and
+        each swinging foot's lift-off point."""
 
     def reset(self) -> None:
+        """Phase clock to its start, every foot on its neutral point. A command set before stays
+        the target (approached from rest); without one the gait is the fixed stride again."""
         self.phase = 0.0
         self.elapsed = 0.0
+        self._steering = self._target is not None
+        self._current = Command()
+        self._offsets = [[0.0, 0.0] for _ in range(NUM_LEGS)]
 
+    # --- steering -----------------------------------------------------------------------------
+    @property
+    def limits(self) -> CommandLimits:
+        """What this gait can be asked (spotbench.gait.steer.command_limits)."""
+        cfg = self.config
+        return command_limits(cfg.period, cfg.swing_fraction, cfg.clearance, tuple(cfg.residual_range))
+
+    @property
+    def command(self) -> Command | None:
+        """The command the gait is steering to (scaled into its limits), or None."""
+        return self._target
+
+    @property
+    def current_command(self) -> Command:
+        """The command the feet follow at this instant (the target behind the slew-rate limit);
+        with the fixed stride, the forward speed it sweeps its feet at."""
+        if self._steering:
+            return self._current
+        return Command(self.config.nominal_speed * self.stride_scale, 0.0, 0.0)
+
+    def set_command(self, command: Command | tuple[float, float, float] | None) -> None:
+        """Steer to `command` (vx m/s, vy m/s, wz rad/s, body axes; scaled down uniformly into the
+        limits), from now on; the feet reach it at the slew-rate limits, without a jump. None: no
+        command. Before any command that is the fixed stride, untouched; once steering, None
+        steers to the fixed stride's speed until the next reset, which returns to the fixed
+        stride itself (switching code paths mid-stride would make the feet jump)."""
+        if command is None:
+            self._target = None
+            return
+        target = self.limits.saturate(Command.of(command))
+        if not self._steering:
+            self._start_steering()
+        self._target = target
+
+    def _start_steering(self) -> None:
+        """Take the fixed stride's foot positions and speed over as the steered gait's state, so
+        that a command given mid-walk continues the feet where they are."""
+        cfg = self.config
+        stride = cfg.stride * self.stride_scale
+        half, sf = 0.5 * stride, cfg.swing_fraction
+        for leg, phase in enumerate(self.leg_phases.tolist()):
+            dx = -half if phase < sf else half - stride * (phase - sf) / (1.0 - sf)
+            self._offsets[leg] = [dx, 0.0]
+        self._current = self.current_command
+        self._steering = True
+
+    def _slew(self, dt: float) -> None:
+        cfg = self.config
+        target = self._target or Command(cfg.nominal_speed, 0.0, 0.0)
+        step = (cfg.command_accel * dt, cfg.command_accel * dt, cfg.command_yaw_accel * dt)
+        self._current = Command(
+            *(now + min(max(goal - now, -limit), limit) for now, goal, limit in zip(self._current, target, step))
+        )
+
+    def _touchdown(self, leg: int) -> tuple[float, float]:
+        return touchdown_point(leg, self._current, 0.5 * self.config.stance_time)
+
+    def _advance_steered(self, dphase: float) -> None:
+        """Move each foot through the phase interval dphase: stance feet by the inverse of the
+        body's motion under the current command over the stance time it spans (period x phase: the
+        timing action scales the speed, as for the fixed stride), swings that end land on their
+        touch-down points; a foot lifting off keeps its last stance point as its lift-off point."""
+        cfg = self.config
+        sf, period, command = cfg.swing_fraction, cfg.period, self._current
+        old = self.leg_phases.tolist()
+        new = ((self.phase + dphase) % 1.0 + TROT_OFFSETS) % 1.0
+        for leg in range(NUM_LEGS):
+            phase, left = old[leg], dphase
+            swinging = phase < sf
+            offset = self._offsets[leg]
+            while left > 0.0:
+                if swinging:
+                    span = sf - phase
+                    if left < span:
+                        break
+                    offset = list(self._touchdown(leg))
+                    phase, left, swinging = sf, left - span, False
+                else:
+                    span = min(left, 1.0 - phase)
+                    nx, ny = NEUTRAL_FEET_XY[leg]
+                    x, y = ground_point_after(nx + offset[0], ny + offset[1], command, span * period)
+                    offset = [x - nx, y - ny]
+                    phase, left = phase + span, left - span
+                    if phase >= 1.0:
+                        phase, swinging = 0.0, True
+            # The clock's own phase decides what the foot is doing (the loop's sums may round the
+            # other way at a boundary): a foot the clock puts on the ground stands where it landed.
+            if swinging and new[leg] >= sf:
+                offset = list(self._touchdown(leg))
+            self._offsets[leg] = offset
+
+    def _steered_feet(self, a: list[float]) -> list[list[float]]:
+        """Horizontal and vertical foot offsets (dx, dy, dz) of the steered gait at this phase."""
+        cfg = self.config
+        sf, period, command = cfg.swing_fraction, cfg.period, self._current
+        clearance = cfg.clearance * (1.0 + cfg.clearance_range * a[1])
+        feet = []
+        for leg, phase in enumerate(self.leg_phases.tolist()):
+            dx, dy = self._offsets[leg]
+            if phase >= sf:
+                feet.append([dx, dy, 0.0])
+                continue
+            s = 2.0 * phase / sf
+            tx, ty = self._touchdown(leg)
+            lift_x, lift_y = foot_velocity(leg, dx, dy, command)
+            land_x, land_y = foot_velocity(leg, tx, ty, command)
+            height = clearance
+            if cfg.lift_travel > 0.0:
+                height *= min(1.0, math.hypot(tx - dx, ty - dy) / cfg.lift_travel)
+            feet.append(
+                [
+                    swing_horizontal(dx, tx, lift_x * period, land_x * period, s, sf),
+                    swing_horizontal(dy, ty, lift_y * period, land_y * period, s, sf),
+                    swing_vertical(height, s),
+                ]
+            )
+        return feet
+
+    # --- the gait -----------------------------------------------------------------------------
     @property
     def stride_scale(self) -> float:
         """Fraction of the nominal stride in use (the start-up ramp)."""
@@ -122,11 +306,23 @@ class BezierGait:
         per leg: it runs every control step, where floats beat numpy on 4x3 arrays."""
         cfg = self.config
         a = action.tolist() if isinstance(action, np.ndarray) else list(action)
+        rx, ry, rz = cfg.residual_range
+        if self._steering:
+            feet = []
+            for leg, ((dx, dy, dz), neutral) in enumerate(zip(self._steered_feet(a), self._neutral_list)):
+                base = 2 + 3 * leg
+                feet.append(
+                    [
+                        neutral[0] + dx + rx * a[base],
+                        neutral[1] + dy + ry * a[base + 1],
+                        neutral[2] + dz + rz * a[base + 2],
+                    ]
+                )
+            return np.array(feet)
         clearance = cfg.clearance * (1.0 + cfg.clearance_range * a[1])
         stride = cfg.stride * self.stride_scale
         segments = self.swing_segments(stride, clearance)
         half, swing_fraction = 0.5 * stride, cfg.swing_fraction
-        rx, ry, rz = cfg.residual_range
         feet = []
         for leg, (phase, neutral) in enumerate(zip(self.leg_phases.tolist(), self._neutral_list)):
             if phase < swing_fraction:
@@ -143,7 +339,11 @@ class BezierGait:
         return np.array(feet)
 
     def advance(self, dt: float, action: np.ndarray) -> None:
-        """Move the phase clock on by dt at the rate that the timing action sets."""
+        """Move the phase clock on by dt at the rate that the timing action sets; when steering,
+        the command on towards its target and the feet with it."""
         rate = (1.0 + self.config.timing_range * float(action[0])) / self.config.period
+        if self._steering:
+            self._slew(dt)
+            self._advance_steered(rate * dt)
         self.phase = (self.phase + rate * dt) % 1.0
         self.elapsed += dt

@@ -3,11 +3,15 @@
 The document is a summary of the verdicts, a sequence of sections (SECTIONS), each a function from
 the study's data to its Markdown lines, drawing its figure if it has one, and the claims table; the
 paper's claims are judged once (report/claims.py), and the same rows feed both summary and table.
+A steering scenario (issue 41) is judged on how it tracks its commands (report/steering.py), never
+on eq. 5's return: the paper's sections and claims read the study's other scenarios only
+(report/data.py paper_part), and a study of steering scenarios alone has none of them.
 Reads JSON and CSV, draws PNGs: it imports neither torch nor PyBullet.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -33,7 +37,7 @@ from spotbench.report.claims import (
     seeded_scores,
 )
 from spotbench.report.cost import cost_section
-from spotbench.report.data import StudyData, load_study, own_condition
+from spotbench.report.data import StudyData, load_study, own_condition, paper_part
 from spotbench.report.gaits import gait_strip
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability
 from spotbench.report.markdown import table as _table
@@ -47,8 +51,10 @@ from spotbench.report.stats import (
     probability_of_improvement,
     probability_of_improvement_ci,
 )
+from spotbench.report.steering import steering_scenarios, steering_section, steering_summary
 from spotbench.report.transfer import transfer_section
 from spotbench.sim.config import DEFAULT_ENGINE
+from spotbench.steering import TRACKING_COMMANDS
 from spotbench.study.layout import Session
 from spotbench.train.hyperparams import PAPER_TOTAL_STEPS
 
@@ -62,11 +68,21 @@ def _provenance(data: StudyData) -> str:
     return (
         f"preset `{spec.preset}`: {spec.steps:,} env steps per run, {spec.seeds} seeds, scenarios "
         f"{', '.join(data.scenarios)}, "
-        f"{spec.horizon}-step episodes, evaluation episodes per condition: {_episodes(data)}; hyperparameters of "
+        f"{spec.horizon}-step episodes, {_evaluations(data)}; hyperparameters of "
         "Table 1 "
         f"(with spotbench/train/hyperparams.py's stated deviations), overridden: {overrides}"
         + ("" if spec.engine == DEFAULT_ENGINE else f"; physics engine {spec.engine}")
     )
+
+
+def _evaluations(data: StudyData) -> str:
+    """What the final evaluations are: episodes per condition of the paper's scenarios, and the
+    steering scenarios' tracking evaluation."""
+    paper = paper_part(data)
+    parts = [] if paper is None else [f"evaluation episodes per condition: {_episodes(paper)}"]
+    if steering_scenarios(data):
+        parts.append(f"tracking evaluation: {len(TRACKING_COMMANDS)} named commands x {data.spec.tracking_seeds} seeds")
+    return "; ".join(parts)
 
 
 def _episodes(data: StudyData) -> str:
@@ -81,6 +97,19 @@ def _evaluated_terrains(data: StudyData) -> set[str]:
     from spotbench.scenarios import evaluation_conditions
 
     return {terrain for sc in data.scenarios for terrain, _, _ in evaluation_conditions(sc)}
+
+
+def _curve_return(data: StudyData) -> str:
+    """What a learning curve's return sums: eq. 5's reward, which a steering scenario's reward
+    changes (command tracking in place of the forward term, under the commands each evaluation
+    episode draws)."""
+    steer = steering_scenarios(data)
+    if not steer:
+        return "Σ eq. 5 reward per episode"
+    tracking = "command tracking in place of eq. 5's forward term, under the commands each episode draws"
+    if len(steer) == len(data.scenarios):
+        return f"Σ reward per episode, with {tracking}"
+    return f"Σ eq. 5 reward per episode; in {', '.join(steer)} with {tracking}"
 
 
 def _caption(data: StudyData) -> str:
@@ -167,7 +196,7 @@ def _learning_curves(data: StudyData, out: Path) -> list[str]:
     return [
         "## Learning curves (paper Figure 2)",
         "",
-        "Evaluation return (Σ eq. 5 reward per episode) over environment steps: the IQM over seeds with its 95 % "
+        f"Evaluation return ({_curve_return(data)}) over environment steps: the IQM over seeds with its 95 % "
         "bootstrap band, each seed's own curve as a thin line, and the open-loop gait on the same episodes (dashed).",
         "",
         "![learning curves](fig2_learning_curves.png)",
@@ -180,10 +209,16 @@ def _budget(data: StudyData, out: Path) -> list[str]:
         f"## Budget: still improving at {data.spec.steps:,} env steps?",
         "",
         "Per run, the change of its learning curve from the quarter of its points before last to its last quarter "
-        "(mean evaluation return of each, Σ eq. 5 reward per episode); below, the mean change over seeds ± 2 standard "
+        f"(mean evaluation return of each, {_curve_return(data)}); below, the mean change over seeds ± 2 standard "
         "errors (seed to seed). *Still improving* when the whole ± 2 SE range is above 0, *declining* when below, "
-        "otherwise *levelled off*. A claim whose algorithms were still moving could change with a larger budget "
-        "(the claims table says which). *Env steps used* is each run's count at its end (least to most): ARS "
+        "otherwise *levelled off*. "
+        + (
+            "A claim whose algorithms were still moving could change with a larger budget "
+            "(the claims table says which). "
+            if paper_part(data) is not None
+            else "A comparison whose algorithms were still moving could change with a larger budget. "
+        )
+        + "*Env steps used* is each run's count at its end (least to most): ARS "
         "never starts an update that could exceed the budget (two full-horizon rollouts per direction), so it "
         "ends up to one such update short; SAC stops at the budget, PPO at the end of the rollout that reaches it.",
         "",
@@ -473,6 +508,51 @@ def summary(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
     )
 
 
+def _steering_only_summary(data: StudyData) -> list[str]:
+    """The summary of a study of steering scenarios alone: why the paper's claims are not judged,
+    and how each algorithm tracks (report/steering.py)."""
+    trained = commits(run.provenance for run in data.runs.values())
+    reason = different_code(data, data.spec.algos, data.scenarios)
+    code = (
+        f"one code (env fingerprint `{shared_env_fingerprint(data)}`)" if reason is None else f"not one code ({reason})"
+    )
+    return [
+        "## Summary",
+        "",
+        f"No claim of the paper is judged here: every scenario of this study ({', '.join(data.scenarios)}) is a "
+        "steering one, and a commanded task is judged on how well it walks where it is told (*Steering* below), not "
+        "on eq. 5's return, which its reward replaces with command tracking.",
+        "",
+        f"Policies of {data.spec.steps:,} env steps per run (the paper trained for {PAPER_TOTAL_STEPS:,}"
+        f"{_short_of_budget(data)}), {_runs_per_cell(data)}, trained at {'commits' if ', ' in trained else 'commit'} "
+        f"{trained}, {code}; made by `spotbench report STUDY_DIR`.",
+        "",
+        *steering_summary(data),
+    ]
+
+
+def _steering_beside(data: StudyData) -> list[str]:
+    """The summary's lines on a study's steering scenarios beside its paper ones."""
+    return [
+        f"The steering scenarios ({', '.join(steering_scenarios(data))}) are judged on how well they walk where they "
+        "are told (*Steering* below), not by the paper's claims, which their reward does not pay:",
+        "",
+        *steering_summary(data),
+    ]
+
+
+def _paper(section: Section) -> Section:
+    """`section` on the study's paper scenarios only (report/data.py paper_part); nothing for a study
+    of steering scenarios alone."""
+
+    @functools.wraps(section)
+    def on_paper_scenarios(data: StudyData, out: Path) -> list[str]:
+        paper = paper_part(data)
+        return [] if paper is None else section(paper, out)
+
+    return on_paper_scenarios
+
+
 def _claims(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
     lines = [
         "## The paper's claims beside ours",
@@ -509,21 +589,23 @@ SECTIONS: tuple[Section, ...] = (
     _code,
     _learning_curves,
     _budget,
-    by_budget_section,  # only for studies whose runs kept milestones (report/by_budget.py)
+    _paper(by_budget_section),  # only for studies whose runs kept milestones (report/by_budget.py)
     cost_section,
-    _final_performance,
-    gait_strip,  # only for studies whose runs keep an export (report/gaits.py)
-    policies_section,  # likewise (report/policies.py)
-    _per_seed,
-    _improvement,
-    _stability,
-    _energy,
-    _terrain,
-    contact_section,  # only for studies that trained a terrain with and without contacts (report/sensing.py)
-    transfer_section,  # only for studies with sim-to-sim results (`spotbench sim2sim STUDY_DIR`; report/transfer.py)
-    robustness_section,  # only for studies with stress results (`spotbench stress STUDY_DIR`; report/robustness.py)
+    _paper(_final_performance),
+    _paper(gait_strip),  # only for studies whose runs keep an export (report/gaits.py)
+    _paper(policies_section),  # likewise (report/policies.py)
+    _paper(_per_seed),
+    _paper(_improvement),
+    _paper(_stability),
+    _paper(_energy),
+    _paper(_terrain),
+    _paper(contact_section),  # only for studies that trained a terrain with and without contacts (report/sensing.py)
+    _paper(transfer_section),  # only for studies with sim-to-sim results (`spotbench sim2sim STUDY_DIR`)
+    _paper(robustness_section),  # only for studies with stress results (`spotbench stress STUDY_DIR`)
+    steering_section,  # only for studies with a steering scenario (report/steering.py)
 )
-"""The report's sections between its summary and its claims table, in order."""
+"""The report's sections between its summary and its claims table, in order; _paper(section) reads
+the paper's scenarios only (a steering scenario is judged on tracking: report/steering.py)."""
 
 
 def write_report(study_dir: Path) -> Path:
@@ -531,11 +613,20 @@ def write_report(study_dir: Path) -> Path:
     data = load_study(study_dir)
     out = Path(study_dir) / "report"
     out.mkdir(parents=True, exist_ok=True)
-    rows = [claim_row(data, c) for c in CLAIMS] + [r for r in (contact_claim(data),) if r is not None]
-    rows += robustness_claims(data)
-    lines = [f"# spotbench study report: `{data.spec.preset}`", "", *summary(data, rows)]
+    lines = [f"# spotbench study report: `{data.spec.preset}`", ""]
+    paper = paper_part(data)
+    rows: list[ClaimRow] = []
+    if paper is None:  # steering scenarios alone: no claim of the paper to judge
+        lines += _steering_only_summary(data)
+    else:
+        rows = [claim_row(paper, c) for c in CLAIMS] + [r for r in (contact_claim(paper),) if r is not None]
+        rows += robustness_claims(paper)
+        lines += summary(paper, rows)
+        if paper is not data:
+            lines += _steering_beside(data)
     for section in SECTIONS:
         lines += section(data, out)
-    lines += _claims(data, rows)
+    if paper is not None:
+        lines += _claims(paper, rows)
     atomic_write_text(out / "report.md", "\n".join(lines).rstrip("\n") + "\n")
     return out / "report.md"

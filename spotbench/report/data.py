@@ -1,10 +1,11 @@
 """Reading a study directory into plain tables: learning curves, evaluation summaries and the
 provenance (commit and fingerprint, train/fingerprint.py) per run.
 
-Only the files the report needs are read (study/layout.py and train/rundir.py say where they
-are); each is checked, and one that is not what it should be stops the report with a one-line
-error naming it. Other files in the directory are ignored. A metric missing from an evaluation
-summary is NaN, which the statistics carry through as "no data" (report/stats.py).
+Only the files the report needs are read (study/layout.py, train/rundir.py and, for a steering
+scenario's tracking evaluations, spotbench/steering.py say where they are); each is checked, and
+one that is not what it should be stops the report with a one-line error naming it. Other files
+in the directory are ignored. A metric missing from an evaluation summary is NaN, which the
+statistics carry through as "no data" (report/stats.py).
 """
 
 from __future__ import annotations
@@ -16,7 +17,15 @@ from typing import Any
 
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json
-from spotbench.scenarios import condition_name, evaluation_conditions, other_terrain, paper_order, parse_scenario
+from spotbench.scenarios import (
+    condition_name,
+    evaluation_conditions,
+    is_steering,
+    other_terrain,
+    paper_order,
+    scenario_parts,
+)
+from spotbench.steering import tracking_path
 from spotbench.study.jobs import cores_used
 from spotbench.study.layout import Session, load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
@@ -53,6 +62,40 @@ class RunCost:
     cpu: dict[str, Any] | None = None
 
 
+@dataclass(frozen=True)
+class TrackedEpisode:
+    """One episode of a tracking evaluation, as spotbench.evaluate.tracking.TrackingEpisode wrote it
+    (the fields the report reads)."""
+
+    command_name: str
+    command: tuple[float, float, float]
+    seed: int
+    error: float
+    """Planar velocity RMS error + foot radius x yaw-rate RMS error (m/s), after the settling time."""
+    mean_vx: float
+    mean_vy: float
+    mean_wz: float
+    drift: float
+    """Distance (m) from the commanded pose at the end of the episode."""
+    heading_drift: float
+    """Heading error (rad) at the end of the episode."""
+    fall: bool
+    survival_time: float
+    path: tuple[tuple[float, float, float], ...]
+    """[x, y, yaw] every spotbench.steering.PATH_STRIDE control steps, from the start pose."""
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """A policy's tracking evaluation on the named commands (RUN/eval/tracking-<scenario>-randomized.json,
+    open-loop/<scenario>/eval/ for the commanded gait)."""
+
+    file: Path
+    seeds: tuple[int, ...]
+    horizon: int
+    episodes: tuple[TrackedEpisode, ...]
+
+
 @dataclass
 class RunData:
     curve: list[dict[str, float]]
@@ -67,6 +110,8 @@ class RunData:
     env_steps: int | None = None
     """In a study as of a milestone (as_of): the env steps at which the run kept that milestone's
     policy (its status.json); None in the study itself, whose curves end where their runs did."""
+    tracking: Tracking | None = None
+    """A steering run's tracking evaluation on the named commands, if made."""
 
 
 @dataclass
@@ -83,6 +128,8 @@ class StudyData:
     curve_every: int | None = None
     """Env steps between learning-curve evaluations, where not spec.steps // spec.eval_points: a
     study as of a milestone (as_of) keeps its runs' curves, evaluated at the full budget's spacing."""
+    open_loop_tracking: dict[str, Tracking] = field(default_factory=dict)
+    """Per steering scenario, the commanded open-loop gait's tracking evaluation, if made."""
 
     @property
     def scenarios(self) -> list[str]:
@@ -154,14 +201,35 @@ class StudyData:
 
 
 def own_condition(scenario: str, randomize: bool = True) -> str:
-    terrain, sensing = parse_scenario(scenario)
-    return condition_name(terrain, sensing, randomize)
+    terrain, sensing, steer = scenario_parts(scenario)
+    return condition_name(terrain, sensing, randomize, steer)
 
 
 def cross_condition(scenario: str) -> str:
     """The other terrain, same sensing, randomized physics."""
-    terrain, sensing = parse_scenario(scenario)
-    return condition_name(other_terrain(terrain), sensing, True)
+    terrain, sensing, steer = scenario_parts(scenario)
+    return condition_name(other_terrain(terrain), sensing, True, steer)
+
+
+def paper_part(data: StudyData) -> StudyData | None:
+    """The study restricted to its paper scenarios, those that eq. 5's return and the paper's claims
+    judge: the study itself when it has no steering scenario, None when it has only steering ones
+    (a commanded task is judged on how it tracks its commands: report/steering.py)."""
+    paper = tuple(sc for sc in data.spec.scenarios if not is_steering(sc))
+    if len(paper) == len(data.spec.scenarios):
+        return data
+    if not paper:
+        return None
+    return StudyData(
+        data.path,
+        replace(data.spec, scenario_list=paper),
+        runs={key: run for key, run in data.runs.items() if key[1] in paper},
+        open_loop={sc: v for sc, v in data.open_loop.items() if sc in paper},
+        open_loop_provenance={sc: v for sc, v in data.open_loop_provenance.items() if sc in paper},
+        missing=[m for m in data.missing if m.split()[1] in paper],
+        sessions=data.sessions,
+        curve_every=data.curve_every,
+    )
 
 
 def _summary(path: Path) -> Summary:
@@ -172,6 +240,82 @@ def _summary(path: Path) -> Summary:
         return {k: float(v) for k, v in summary.items()}
     except (TypeError, ValueError):
         raise UsageError(f"corrupt evaluation file {path}: its summary holds a value that is not a number") from None
+
+
+TRACKED_KEYS = (
+    "command_name",
+    "command",
+    "seed",
+    "error",
+    "mean_vx",
+    "mean_vy",
+    "mean_wz",
+    "drift",
+    "heading_drift",
+    "fall",
+    "survival_time",
+    "path",
+)
+
+
+def _number(value: Any) -> float:
+    """A JSON number (null, how a NaN may be written, is NaN); TypeError for anything else."""
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(value)
+    return float(value)
+
+
+def _tracked(record: Any) -> TrackedEpisode:
+    if not isinstance(record, dict) or not set(TRACKED_KEYS) <= set(record):
+        raise KeyError("episode")
+    command = tuple(_number(v) for v in record["command"])
+    path = tuple(tuple(_number(v) for v in point) for point in record["path"])
+    seed, fall = record["seed"], record["fall"]
+    if len(command) != 3 or any(len(p) != 3 for p in path) or not isinstance(fall, bool):
+        raise ValueError("episode")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not isinstance(record["command_name"], str):
+        raise TypeError("episode")
+    return TrackedEpisode(
+        command_name=record["command_name"],
+        command=command,  # type: ignore[arg-type]
+        seed=seed,
+        error=_number(record["error"]),
+        mean_vx=_number(record["mean_vx"]),
+        mean_vy=_number(record["mean_vy"]),
+        mean_wz=_number(record["mean_wz"]),
+        drift=_number(record["drift"]),
+        heading_drift=_number(record["heading_drift"]),
+        fall=fall,
+        survival_time=_number(record["survival_time"]),
+        path=path,  # type: ignore[arg-type]
+    )
+
+
+def _tracking(folder: Path, scenario: str) -> Tracking | None:
+    """The tracking evaluation of a steering scenario's run or reference in `folder` (randomized
+    physics); None for a paper scenario or when it was not made; a one-line error naming the file
+    when it is not one."""
+    if not is_steering(scenario):
+        return None
+    path = tracking_path(folder, scenario)
+    if not path.is_file():
+        return None
+    record = read_json(path, keys=("scenario", "horizon", "seeds", "episodes"), what="a tracking evaluation")
+    try:
+        if record["scenario"] != scenario:
+            raise ValueError("scenario")
+        seeds = tuple(int(s) for s in record["seeds"])
+        episodes = tuple(_tracked(e) for e in record["episodes"])
+        horizon = record["horizon"]
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or not episodes:
+            raise TypeError("horizon")
+    except (KeyError, TypeError, ValueError):
+        raise UsageError(
+            f"corrupt tracking file {path}: not a tracking evaluation of {scenario} (spotbench.evaluate.tracking)"
+        ) from None
+    return Tracking(path, seeds, horizon, episodes)
 
 
 def _evals(folder: Path, scenario: str) -> dict[str, Summary]:
@@ -291,6 +435,7 @@ def as_of(data: StudyData, steps: int) -> StudyData:
             _provenance(kept.path),
             cost=_cost(kept, algo),
             env_steps=env_steps,
+            tracking=_tracking(kept.path, scenario),
         )
     return view
 
@@ -302,6 +447,9 @@ def load_study(study_dir: Path) -> StudyData:
     for scenario in data.scenarios:
         data.open_loop[scenario] = _evals(open_loop_dir(study_dir, scenario), scenario)
         data.open_loop_provenance[scenario] = _provenance(open_loop_dir(study_dir, scenario))
+        gait = _tracking(open_loop_dir(study_dir, scenario), scenario)
+        if gait is not None:
+            data.open_loop_tracking[scenario] = gait
         for algo in data.spec.algos:
             for seed in range(data.spec.seeds):
                 run = RunDir(run_dir(study_dir, algo, scenario, seed))
@@ -319,6 +467,7 @@ def load_study(study_dir: Path) -> StudyData:
                     sim2sim,
                     sim2sim_provenance,
                     _cost(run, algo),
+                    tracking=_tracking(run.path, scenario),
                 )
     data.sessions = sessions(study_dir)
     if not data.runs:

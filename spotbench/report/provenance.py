@@ -119,7 +119,11 @@ def code_lines(data: StudyData) -> list[str]:
                 commits(mine.values()),
             ]
         )
-    references = {("open-loop", sc, 0): p for sc, p in data.open_loop_provenance.items() if data.open_loop.get(sc)}
+    references = {
+        ("open-loop", sc, 0): p
+        for sc, p in data.open_loop_provenance.items()
+        if data.open_loop.get(sc) or sc in data.open_loop_tracking
+    }
     if references:
         rows.append(
             [

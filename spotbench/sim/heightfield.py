@@ -13,6 +13,19 @@ START_X = -2.0
 """x of the rough field's rear edge relative to the robot's start at the origin."""
 
 
+def grid_shape(config: TerrainConfig) -> tuple[int, int]:
+    """(rows along x, cols along y) of the grid's vertices."""
+    rows = max(2, int(round(config.length / config.cell_size)) + 1)
+    return rows, max(2, int(round(config.width / config.cell_size)) + 1)
+
+
+def field_extent(config: TerrainConfig) -> tuple[float, float, float]:
+    """Where the rough field lies: (rear edge x, front edge x, half width), the robot starting at
+    the origin."""
+    rows, cols = grid_shape(config)
+    return START_X, START_X + (rows - 1) * config.cell_size, 0.5 * (cols - 1) * config.cell_size
+
+
 class HeightGrid:
     """Heights (cols along y, rows along x) on a square grid of `config.cell_size`, the rear edge
     at START_X and centred on y = 0. A flat ground has none (all zero, never redrawn)."""
@@ -21,8 +34,7 @@ class HeightGrid:
 
     def __init__(self, config: TerrainConfig) -> None:
         self.config = config
-        self._rows = max(2, int(round(config.length / config.cell_size)) + 1)
-        self._cols = max(2, int(round(config.width / config.cell_size)) + 1)
+        self._rows, self._cols = grid_shape(config)
         self.heights = np.zeros((self._cols, self._rows))
         if config.kind != "flat":
             self._pin_range(self.heights)

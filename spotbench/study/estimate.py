@@ -24,6 +24,8 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.fileio import read_json, write_json
 from spotbench.machine import FAST_BF16_CPU_FLAGS, cpu_record, describe
+from spotbench.scenarios import parse_scenario
+from spotbench.steering import TRACKING_COMMANDS
 from spotbench.study.jobs import Job, is_done
 from spotbench.study.spec import StudySpec
 from spotbench.train.hyperparams import ARSParams, PPOParams, SACParams, params_for
@@ -117,11 +119,12 @@ class JobCost:
 
 def job_cost(job: Job, rates: Rates) -> JobCost:
     episode = job.horizon
+    own = parse_scenario(job.scenario)[0]
     final = [(c.terrain, c.episodes * episode) for c in job.conditions]
+    final += [(own, job.tracking * len(TRACKING_COMMANDS) * episode)] if job.tracking else []
     if job.algo == "open-loop":
         evals, train_s = final, 0.0
     else:
-        own = job.conditions[0].terrain
         curve_points = math.ceil(job.steps / job.eval_every) + 1
         evals = final * (1 + len(job.milestones))  # each milestone's policy meets the final conditions
         evals += [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
@@ -144,10 +147,26 @@ def cluster_wall_s(costs: Sequence[JobCost], cpus: int) -> float:
 
 def _terrains(spec: StudySpec) -> list[str]:
     """The terrains the study evaluates on (its own and, for transfer, the other)."""
-    from spotbench.scenarios import TERRAINS, evaluation_conditions
+    from spotbench.scenarios import TERRAINS, evaluation_conditions, is_steering
 
-    used = {terrain for sc in spec.scenarios for terrain, _, _ in evaluation_conditions(sc)}
+    paper = [sc for sc in spec.scenarios if not is_steering(sc)]
+    used = {terrain for sc in paper for terrain, _, _ in evaluation_conditions(sc)}
     return [t for t in TERRAINS if t in used]
+
+
+def _evaluation_text(spec: StudySpec) -> str:
+    """What the final evaluations are: episodes per condition, and the steering scenarios' tracking."""
+    from spotbench.scenarios import is_steering
+
+    parts = []
+    if _terrains(spec):
+        parts.append(
+            "evaluation episodes per condition: "
+            + ", ".join(f"{t} {spec.final_episodes_on(t)}" for t in _terrains(spec))
+        )
+    if any(is_steering(sc) for sc in spec.scenarios):
+        parts.append(f"tracking: {len(TRACKING_COMMANDS)} named commands x {spec.tracking_seeds} seeds")
+    return "; ".join(parts)
 
 
 def _trained_terrains(spec: StudySpec) -> list[str]:
@@ -196,8 +215,8 @@ def format_plan(
         f"({len(algos)} {'algorithm' if len(algos) == 1 else 'algorithms'} x {len(spec.scenarios)} scenarios "
         f"x {spec.seeds} seeds), {spec.steps:,} env steps each, {spec.horizon}-step episodes"
         + (f"; {len(jobs) - len(todo)} already done in {study_dir} (not counted)" if len(todo) < len(jobs) else ""),
-        f"scenarios: {', '.join(spec.scenarios)}; evaluation episodes per condition: "
-        + ", ".join(f"{t} {spec.final_episodes_on(t)}" for t in _terrains(spec))
+        f"scenarios: {', '.join(spec.scenarios)}; "
+        + _evaluation_text(spec)
         + f"; learning curve: {spec.eval_points} points of "
         + ", ".join(f"{spec.curve_episodes_on(t)} episodes ({t})" for t in _trained_terrains(spec)),
     ]

@@ -7,14 +7,12 @@ processes, as many at once as fit the cores; `RayExecutor` (ray_executor.py) shi
 
 from __future__ import annotations
 
-import ctypes
 import os
-import signal
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol
 
-from spotbench.interrupt import kill_tree
+from spotbench.interrupt import die_with_parent, stop_pool
 from spotbench.study.deadline import Deadline
 from spotbench.study.jobs import Job, execute_job
 
@@ -23,18 +21,6 @@ class Executor(Protocol):
     def run(self, jobs: Sequence[Job], on_done: Callable[[Job, str], None]) -> None:
         """Execute the jobs; call on_done(job, message) as each completes; raise if one fails. Every
         job runs unless the executor has a deadline (LocalExecutor's), which may leave some for later."""
-
-
-def _die_with_parent() -> None:
-    """Pool workers are killed when the study process dies (even by SIGKILL), so a rerun never
-    races an orphan writing the same run (Linux; elsewhere the run lock still prevents it). They
-    ignore SIGINT: Ctrl-C is the study process's to handle (it kills them), never a job's result."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _pool_job(job: Job) -> str:
@@ -76,7 +62,7 @@ class LocalExecutor:
         import multiprocessing
 
         pool = ProcessPoolExecutor(
-            self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=_die_with_parent
+            self.parallel, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent
         )
         waiting, pending = list(jobs), {}
 
@@ -97,7 +83,7 @@ class LocalExecutor:
                 timeout = None if self.deadline is None else self.deadline.remaining_s()
                 done, _ = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
                 if not done:  # the deadline: what runs now resumes from its checkpoint next time
-                    _stop(pool)
+                    stop_pool(pool)
                     for future, job in pending.items():  # one may have finished as the deadline came
                         if future.done() and not future.cancelled() and future.exception() is None:
                             report(future, job)
@@ -108,25 +94,6 @@ class LocalExecutor:
             pool.shutdown(wait=True)  # not a job's failure: the running jobs finish, no new one starts
             raise
         except BaseException:
-            _stop(pool)
+            stop_pool(pool)
             raise
         pool.shutdown(wait=True)
-
-
-_MANAGER_JOIN_S = 30.0
-"""How long `_stop` waits for the pool's manager thread; it exits within milliseconds of its
-workers' deaths, and a stop must never hang on it."""
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started; kill the workers and every process they started; then wait
-    for the pool's manager thread to see them dead and close its wake-up pipe. `shutdown` forgets
-    that thread even when it does not wait for it, so a later `shutdown(wait=True)` would join
-    nothing: the thread would still be closing the pipe when the interpreter's exit hook writes
-    to it (CPython 3.11 does not guard that write: "Bad file descriptor" at exit, 1 exit in 8)."""
-    workers = list(getattr(pool, "_processes", None) or {})
-    manager = getattr(pool, "_executor_manager_thread", None)
-    pool.shutdown(wait=False, cancel_futures=True)
-    kill_tree(workers)
-    if manager is not None:
-        manager.join(timeout=_MANAGER_JOIN_S)

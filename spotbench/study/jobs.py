@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spotbench.scenarios import evaluation_conditions
+from spotbench.scenarios import evaluation_conditions, is_steering
 from spotbench.sim.config import DEFAULT_ENGINE
 
 
@@ -48,6 +48,9 @@ class Job:
     milestones: tuple[int, ...] = ()
     """Shorter budgets whose policies the run keeps, each evaluated in `conditions` and exported
     like the final one (StudySpec.milestones)."""
+    tracking: int = 0
+    """Seeds per named command of the final policy's tracking evaluation in its own scenario,
+    randomized (spotbench.evaluate.tracking; a steering scenario's); 0: none."""
 
     @property
     def label(self) -> str:
@@ -73,11 +76,24 @@ def cores_used(algo: str, workers: int) -> int:
 
 def conditions_for(scenario: str, episodes_on: Callable[[str], int]) -> tuple[EvalCondition, ...]:
     """Own scenario randomized and nominal, and the other terrain randomized (Figure 5), each
-    with episodes_on(its terrain) episodes."""
+    with episodes_on(its terrain) episodes. None for a steering scenario: its policies are judged
+    by how they track commands (Job.tracking), not by eq. 5's return under random commands."""
+    if is_steering(scenario):
+        return ()
     return tuple(
         EvalCondition(terrain, sensing, randomize, episodes_on(terrain))
         for terrain, sensing, randomize in evaluation_conditions(scenario)
     )
+
+
+def tracking_for(scenario: str, seeds: int | None = None) -> int:
+    """Held-out seeds per named command of a job's tracking evaluation: `seeds` (the study's
+    StudySpec.tracking_seeds; TRACKING_SEEDS when not given) for a steering scenario, none otherwise."""
+    from spotbench.steering import TRACKING_SEEDS
+
+    if not is_steering(scenario):
+        return 0
+    return TRACKING_SEEDS if seeds is None else seeds
 
 
 @contextmanager
@@ -103,6 +119,10 @@ def is_done(job: Job) -> bool:
     evaluated = all(
         eval_path(folder, c.terrain, c.sensing, c.randomize).is_file() for folder in policies for c in job.conditions
     )
+    if job.tracking:
+        from spotbench.steering import tracking_path  # not evaluate.tracking: a dry run loads no simulator
+
+        evaluated = evaluated and all(tracking_path(folder, job.scenario).is_file() for folder in policies)
     shared = not job.shareable or job.algo == "open-loop" or all(is_exported(folder) for folder in policies)
     return trained and evaluated and shared
 
@@ -163,6 +183,8 @@ def execute_job(job: Job) -> str:
                     evaluate_open_loop(folder, c.terrain, c.sensing, c.randomize, c.episodes, job.horizon, job.engine)
                 else:
                     evaluate_run(folder, c.episodes, c.terrain, c.sensing, c.randomize, job.engine)
+        if job.tracking:
+            _track(job, policies)
         if job.algo != "open-loop" and len(policies) - 1 < len(job.milestones):
             notes.append(f"{len(job.milestones) - len(policies) + 1} milestone(s) not kept: resumed past them")
         if job.shareable and job.algo != "open-loop":
@@ -172,6 +194,20 @@ def execute_job(job: Job) -> str:
                 share_run(folder, "/".join(folder.relative_to(job.out_dir.parents[3]).parts))
             notes.append("exported, pickles deleted")
     return f"{job.label}: done -> {job.out_dir}" + "".join(f" ({note})" for note in notes)
+
+
+def _track(job: Job, policies: list[Path]) -> None:
+    """The tracking evaluation of each policy of the job (the commanded gait for the open-loop
+    reference) that is not on disk yet."""
+    from spotbench.evaluate.tracking import track_open_loop, track_run, tracking_path
+
+    for folder in policies:
+        if tracking_path(folder, job.scenario).is_file():
+            continue
+        if job.algo == "open-loop":
+            track_open_loop(folder, job.scenario, job.horizon, job.engine, job.tracking)
+        else:
+            track_run(folder, job.tracking)
 
 
 def _train(job: Job, device: str) -> list[str]:

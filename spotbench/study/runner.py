@@ -16,7 +16,7 @@ from spotbench.scenarios import parse_scenario
 from spotbench.study.deadline import Deadline, deadline_in
 from spotbench.study.estimate import duration
 from spotbench.study.executor import Executor, LocalExecutor
-from spotbench.study.jobs import Job, conditions_for, is_done
+from spotbench.study.jobs import Job, conditions_for, is_done, tracking_for
 from spotbench.study.layout import SPEC_FILE, load_spec, open_loop_dir, record_session, run_dir, sessions
 from spotbench.study.share import write_gitignore
 from spotbench.study.spec import StudySpec
@@ -42,6 +42,7 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
             workers=1,
             conditions=conditions_for(sc, spec.final_episodes_on),
             engine=spec.engine,
+            tracking=tracking_for(sc, spec.tracking_seeds),
         )
         for sc in spec.scenarios
     ]
@@ -65,6 +66,7 @@ def plan(spec: StudySpec, study_dir: Path, device: str = "cpu") -> list[Job]:
                         shareable=spec.shareable,
                         engine=spec.engine,
                         milestones=spec.milestones,
+                        tracking=tracking_for(sc, spec.tracking_seeds),
                     )
                 )
     return jobs

@@ -53,6 +53,13 @@ scenarios), each run's budget, and how it is evaluated. Three presets:
   moves with the budget; the 300 k milestone is the policy a verdict-study run of that seed
   ends with, where training reproduces.
 
+- steer: steering policies (issue 41, docs/steering.md): ARS, SAC and PPO x 5 seeds on flat ground
+  without contact sensing, the scenario most SpotMicro builds have (no foot switches), with
+  velocity commands on (flat-no-contact-steer), STEER_STEPS env steps each, the verdict preset's
+  trainer settings. Its runs are judged by how they track the named commands against the
+  commanded open-loop gait (spotbench.evaluate.tracking; eval/tracking-*.json), not by eq. 5's
+  return, which a commanded task does not pay.
+
 Every preset trains in PyBullet; `engine` ("mujoco", `spotbench study --engine mujoco`) trains and
 evaluates every run of a study, and its open-loop references, in that engine instead. A spec in
 PyBullet is recorded without the key, as it was before the env had an engine, so that a study.json
@@ -74,6 +81,7 @@ from typing import Any
 from spotbench.errors import UsageError
 from spotbench.scenarios import SENSING, TERRAINS, parse_scenario, scenario_name
 from spotbench.sim.config import DEFAULT_ENGINE, ENGINES
+from spotbench.steering import TRACKING_SEEDS
 from spotbench.train.hyperparams import ALGORITHMS, PAPER_TOTAL_STEPS, params_for
 
 VERDICT_SAC_PRECISION = "bfloat16"
@@ -91,6 +99,11 @@ committed study grows into them (study.runner.adds_scenarios) without changing a
 
 BUDGET_MILESTONES = (300_000, 1_000_000, 2_000_000)
 """The budget study's shorter budgets: the verdict study's, a quarter and half the paper's."""
+
+
+STEER_STEPS = 300_000
+"""The steering study's budget, one for all three algorithms (issue 41: at most 1 M), chosen from
+its pilot (docs/steering.md)."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +138,10 @@ class StudySpec:
     milestones: tuple[int, ...] = ()
     """Shorter budgets at which each run's policy is kept, evaluated like the final one and (in a
     shareable study) exported (spotbench.train.milestones): RUN/milestones/<steps>/."""
+    tracking_seeds: int = TRACKING_SEEDS
+    """Held-out seeds per named command of a steering scenario's tracking evaluation
+    (spotbench.evaluate.tracking); read only for steering scenarios. Fewer make a quicker, coarser
+    check (a tiny test study); the paired test needs at least 2."""
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -139,7 +156,7 @@ class StudySpec:
             bad = [v for v in values if v not in allowed]
             if bad:
                 raise UsageError(f"unknown {name} {bad}: choose from {', '.join(allowed)}")
-        for name in ("seeds", "steps", "horizon", "eval_points", "curve_episodes", "final_episodes"):
+        for name in ("seeds", "steps", "horizon", "eval_points", "curve_episodes", "final_episodes", "tracking_seeds"):
             if getattr(self, name) < 1:
                 raise UsageError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("curve_episodes_by_terrain", "final_episodes_by_terrain"):
@@ -189,12 +206,14 @@ class StudySpec:
 
     def as_dict(self) -> dict[str, Any]:
         """The spec as study.json records it: without `engine` for PyBullet, as before the env had one,
-        and without `milestones` when there are none."""
+        without `milestones` when there are none, and without `tracking_seeds` at its default."""
         record = asdict(self)
         if record["engine"] == DEFAULT_ENGINE:
             del record["engine"]
         if not record["milestones"]:
             del record["milestones"]  # as before studies had milestones
+        if record["tracking_seeds"] == TRACKING_SEEDS:
+            del record["tracking_seeds"]  # as before tracking could be made smaller
         return record
 
     @classmethod
@@ -274,6 +293,22 @@ PRESETS: dict[str, StudySpec] = {
         hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
         shareable=True,
         milestones=BUDGET_MILESTONES,
+    ),
+    "steer": StudySpec(
+        preset="steer",
+        algos=ALGORITHMS,
+        terrains=("flat",),
+        sensing=("no-contact",),
+        scenario_list=("flat-no-contact-steer",),
+        seeds=5,
+        steps=STEER_STEPS,
+        horizon=500,
+        eval_points=20,
+        curve_episodes=10,
+        final_episodes=20,
+        workers=1,
+        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
+        shareable=True,
     ),
 }
 

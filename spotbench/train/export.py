@@ -31,6 +31,7 @@ from spotbench.envs.config import EnvConfig, run_engine
 from spotbench.envs.spot_env import observation_bounds, observation_dim
 from spotbench.errors import UsageError
 from spotbench.gait.bezier import ACTION_DIM
+from spotbench.gait.command import COMMAND_NAMES, COMMAND_UNITS
 from spotbench.robot import spec as robot
 from spotbench.train.policies import MODEL_FILE, load_model, policy_from_model
 from spotbench.train.rundir import read_json
@@ -118,6 +119,8 @@ def export_model(
         "gait": env["gait"],
         "termination": env["termination"],
         "robot": robot_parameters(),
+        # a steering policy's commands (ranges, resampling, tracking terms), absent for the paper's
+        **({"commands": env["command_config"]} if command_ranges(env) is not None else {}),
     }
     return write_export(out, spec, arrays, Calibration.ds3218().as_dict(), force)
 
@@ -229,9 +232,25 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
                 "meaning": "the previous step's action as it reached the gait (after clipping and the action filter)",
             }
         )
-    low, high = observation_bounds(env["contact_sensing"], env["joint_observations"], last_action)
+    ranges = command_ranges(env)
+    if ranges is not None:
+        segments.append(
+            {
+                "name": "command",
+                "source": "command",
+                "values": list(COMMAND_NAMES),
+                "units": list(COMMAND_UNITS),
+                "ranges": [list(r) for r in ranges],
+                "meaning": (
+                    "the body-velocity command: forward and leftward speed, counter-clockwise yaw rate; "
+                    "given to the controller (Controller.set_command), clipped to the trained ranges"
+                ),
+            }
+        )
+    low, high = observation_bounds(env["contact_sensing"], env["joint_observations"], last_action, ranges)
     size = sum(len(s["values"]) for s in segments)
-    if size != observation_dim(env["contact_sensing"], env["joint_observations"], last_action) or size != low.size:
+    dim = observation_dim(env["contact_sensing"], env["joint_observations"], last_action, ranges is not None)
+    if size != dim or size != low.size:
         raise UsageError(
             f"the environment's observation has {low.size} values but the export layout describes {size}: "
             f"update observation_layout in {__name__}"
@@ -242,6 +261,15 @@ def observation_layout(env: dict[str, Any]) -> dict[str, Any]:
         "high": high.tolist(),
         "saturation": "each value is clipped to [low, high], the sensors' full scale",
     }
+
+
+def command_ranges(env: dict[str, Any]) -> tuple[tuple[float, float], ...] | None:
+    """(low, high) of vx, vy, wz that an environment record (config.json's env) trained with; None
+    for one without commands (the paper's scenarios, and every run made before steering)."""
+    if not env.get("commands", False):
+        return None
+    config = env["command_config"]
+    return tuple((float(config[f"{name}_range"][0]), float(config[f"{name}_range"][1])) for name in COMMAND_NAMES)
 
 
 def action_semantics() -> dict[str, Any]:

@@ -24,16 +24,22 @@ TINY: dict[str, tuple[dict[str, Any], int]] = {
 
 
 def train_tiny(
-    algo: str, out_dir: Path, overrides: dict[str, Any] | None = None, steps: int | None = None, **options: Any
+    algo: str,
+    out_dir: Path,
+    overrides: dict[str, Any] | None = None,
+    steps: int | None = None,
+    scenario: str = TINY_SCENARIO,
+    **options: Any,
 ) -> Path:
     """A tiny run of `algo` into `out_dir` (TINY's overrides with `overrides` on top, TINY's budget
-    unless `steps`); `options` go to spotbench.train.runner.train (e.g. env_overrides). Returns the
+    unless `steps`) in `scenario` (a steering one, e.g. 'flat-no-contact-steer', for a policy that
+    takes a command); `options` go to spotbench.train.runner.train (e.g. env_overrides). Returns the
     run directory."""
     defaults, budget = TINY[algo]
     steps = steps or budget
     return train(
         algo,
-        TINY_SCENARIO,
+        scenario,
         0,
         steps,
         out_dir,
