@@ -5,11 +5,17 @@ or smbus2 on the robot) is imported when a command runs, so that `spotbench --he
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from spotbench.commands.options import chance, positive_float, positive_int
 from spotbench.commands.options import seed as seed_number
+
+if TYPE_CHECKING:
+    from spotbench.deploy.controller import Controller
+    from spotbench.deploy.operator import CommandSource
 
 
 def register_export(sub: argparse._SubParsersAction) -> None:
@@ -126,6 +132,96 @@ def _mount_option(p: argparse.ArgumentParser, recorded: bool = False) -> None:
     )
 
 
+def _command_options(p: argparse.ArgumentParser) -> None:
+    """Where a steering export's commands come from (spotbench.deploy.operator): one of a fixed
+    command, a timed sequence, a gamepad, a keyboard; with the gamepad's mapping."""
+    sources = p.add_mutually_exclusive_group()
+    sources.add_argument(
+        "--command", metavar="VX,VY,WZ", help="a steering export: walk this one command (m/s, m/s, rad/s), e.g. 0.2,0,0"
+    )
+    sources.add_argument(
+        "--commands",
+        metavar="'VX,VY,WZ@T ...'",
+        help="a steering export: a timed sequence, each held from T s of the walk on, "
+        "e.g. '0.2,0,0@0 0,0,0.6@4 0,0,0@8'",
+    )
+    sources.add_argument(
+        "--gamepad",
+        metavar="PATH",
+        help="a steering export: drive it with a gamepad, /dev/input/jsN (or a FIFO or pty carrying joystick events)",
+    )
+    sources.add_argument(
+        "--keyboard",
+        action="store_true",
+        help="a steering export: drive it from this terminal's keys (over SSH too): w/s, a/d, q/e, space stops, "
+        "x quits",
+    )
+    p.add_argument(
+        "--axes",
+        metavar="VX,VY,WZ",
+        help="with --gamepad: the joystick axis of each command, '-' inverts it (default: -1,-0,-3, left stick "
+        "forward and sideways, right stick turns)",
+    )
+    p.add_argument(
+        "--stop-button",
+        type=_hardware_number("a joystick button number (0 or more)"),
+        metavar="N",
+        help="with --gamepad: the button that sits the robot down and ends the run (default: 1, B or Circle)",
+    )
+
+
+def _command_source(args: argparse.Namespace, controller: Controller) -> CommandSource | None:
+    """The source the options ask for, opened and checked (a one-line UsageError before any
+    servo moves: a gamepad missing or not a joystick, a source for an export that takes no
+    command, a steering export without one, a command outside the trained ranges)."""
+    from spotbench.deploy import operator
+    from spotbench.errors import UsageError
+    from spotbench.gait.command import parse_command, parse_command_sequence
+
+    given = [
+        name
+        for name, value in (
+            ("--command", args.command),
+            ("--commands", args.commands),
+            ("--gamepad", args.gamepad),
+            ("--keyboard", args.keyboard or None),
+        )
+        if value is not None
+    ]
+    for option, value in (("--axes", args.axes), ("--stop-button", args.stop_button)):
+        if value is not None and args.gamepad is None:
+            raise UsageError(f"{option} maps a gamepad's controls: it needs --gamepad")
+    if not controller.takes_command:
+        if given:
+            raise UsageError(
+                f"{given[0]}: {args.export_dir} was trained without commands and takes none "
+                "(a steering export comes from a *-steer scenario)"
+            )
+        return None
+    if not given:
+        if getattr(args, "dry_run", False):
+            return None  # the sensors only
+        raise UsageError(
+            f"{args.export_dir} steers by a velocity command: give --command VX,VY,WZ, --commands, "
+            "--gamepad PATH or --keyboard"
+        )
+    ranges = operator.CommandLimits.of(controller).ranges
+    try:
+        if args.command is not None:
+            return operator.FixedCommand(parse_command(args.command), ranges)
+        if args.commands is not None:
+            return operator.TimedCommands(parse_command_sequence(args.commands), ranges)
+    except ValueError as exc:
+        raise UsageError(f"{given[0]}: {exc}") from None
+    if args.gamepad is not None:
+        axes = operator.parse_axes(args.axes or operator.DEFAULT_AXES)
+        stop = operator.DEFAULT_STOP_BUTTON if args.stop_button is None else args.stop_button
+        return operator.Gamepad.open(args.gamepad, ranges, axes, stop)
+    keyboard = operator.Keyboard(sys.stdin.fileno(), ranges)
+    print(operator.KEYBOARD_HELP)
+    return keyboard
+
+
 def register_robot(sub: argparse._SubParsersAction) -> None:
     robot = sub.add_parser("robot", help="on the robot: run an export on the SpotMicro, replay its log, or rehearse it")
     verbs = robot.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
@@ -149,6 +245,7 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
         metavar="GPIO",
         help="BCM GPIO line wired to the PCA9685's OE pin: raised at the release, which then needs no I2C",
     )
+    _command_options(run)
     _mount_option(run, recorded=True)
     run.set_defaults(func=_robot_run)
 
@@ -205,6 +302,7 @@ def register_robot(sub: argparse._SubParsersAction) -> None:
         help="make each IMU read and servo write fail with chance P (errno 121), as on a noisy bus, to see the "
         "loop ride the failures out (default: 0)",
     )
+    _command_options(sim)
     _mount_option(sim)
     sim.set_defaults(func=_robot_sim)
 
@@ -236,21 +334,34 @@ def _robot_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--oe-pin {args.oe_pin} is one of the --feet lines")
     if not args.dry_run:
         runtime.check_feet(controller, feet_lines is not None)  # before any hardware is touched
-    bus = open_bus(args.bus)
-    feet = GpioFeet(feet_lines) if feet_lines is not None else None
-    output_enable = GpioOutputEnable(args.oe_pin) if args.oe_pin is not None else None  # claimed high: outputs off
-    log = StepLog(args.log)
-    if args.dry_run:
-        result = runtime.dry_run(bus, controller, options, MonotonicClock(), print, feet, log)
-        print(
-            f"dry run stopped: {result.reason}; {result.steps} readings ({result.retries} retried, "
-            f"{result.imu_misses} failed twice: the last held), "
-            f"{result.overruns} overruns; no servo driven"
-        )
-        return 1 if result.failed else 0
-    result = runtime.run(bus, controller, options, MonotonicClock(), feet, log, output_enable)
-    print(result.summary())
+    source = _command_source(args, controller)  # refused or opened before any hardware is touched
+    try:
+        bus = open_bus(args.bus)
+        feet = GpioFeet(feet_lines) if feet_lines is not None else None
+        output_enable = GpioOutputEnable(args.oe_pin) if args.oe_pin is not None else None  # claimed high
+        log = StepLog(args.log)
+        if args.dry_run:
+            result = runtime.dry_run(bus, controller, options, MonotonicClock(), print, feet, log, source)
+            print(
+                f"dry run stopped: {result.reason}; {result.steps} readings ({result.retries} retried, "
+                f"{result.imu_misses} failed twice: the last held), "
+                f"{result.overruns} overruns; no servo driven"
+            )
+            return 1 if result.failed else 0
+        result = runtime.run(bus, controller, options, MonotonicClock(), feet, log, output_enable, source)
+    finally:
+        if source is not None:
+            source.close()  # the terminal's mode restored, whatever happened
+    _say(result.summary())
     return 1 if result.failed else 0
+
+
+def _say(line: str) -> None:
+    """The last line, unless the terminal has gone with the operator (the --log keeps it)."""
+    try:
+        print(line, flush=True)
+    except OSError:
+        pass
 
 
 def _robot_level(args: argparse.Namespace) -> int:
@@ -312,23 +423,29 @@ def _robot_sim(args: argparse.Namespace) -> int:
     from spotbench.evaluate.rehearsal import TIP_OVER_RAD, BusFaults, rehearse
 
     controller = Controller.load(args.export_dir)
+    mount = parse_mount(args.mount)
+    max_tilt = termination_tilt(controller, args.max_tilt, args.export_dir)
     r = rehearse(
         controller,
         seed=args.seed,
         seconds=args.seconds,
         gui=args.gui,
         log_path=args.log,
-        mount=parse_mount(args.mount),
+        mount=mount,
         tip_over=None if args.tip_over_at is None else (args.tip_over_at, TIP_OVER_RAD),
-        max_tilt=termination_tilt(controller, args.max_tilt, args.export_dir),
+        max_tilt=max_tilt,
         faults=BusFaults(args.i2c_errors, seed=args.seed),
+        source=_command_source(args, controller),
     )
     walk = r.result.log.column("phase") == WALK if r.result.log.rows else np.zeros(0, dtype=bool)
     error = np.sqrt(np.nanmean(r.attitude_error[walk] ** 2, axis=0)) if walk.any() else np.zeros(2)
-    print(
-        f"rehearsal (simulated time, emulated PCA9685 and MPU-6050): walked {r.distance:.2f} m; "
+    forward, left, turned = r.walked()
+    steered = f" (body axes: {forward:+.2f} m forward, {left:+.2f} m left, turned {turned:+.2f} rad)"
+    _say(
+        f"rehearsal (simulated time, emulated PCA9685 and MPU-6050): walked {r.distance:.2f} m"
+        f"{steered if controller.takes_command else ''}; "
         f"{'fell' if r.fell else 'did not fall'}; attitude filter vs simulator while walking: RMS roll "
         f"{error[0]:.4f}, pitch {error[1]:.4f} rad"
     )
-    print(r.result.summary())
+    _say(r.result.summary())
     return 1 if r.result.failed else 0

@@ -35,6 +35,9 @@ from spotbench.gait.command import Command
 from spotbench.robot import spec as robot
 from spotbench.robot.kinematics import legs_ik
 
+CLIP_TOLERANCE = 1e-6
+"""A command further than this outside the trained ranges counts as clipped: float32 rounding of a
+command at a range's edge (float32(0.3) > 0.3, as an observation carries it) is not a clip."""
 OWN_SOURCES = ("gait", "command")
 """Observation segments the controller fills itself: its gait's values, and the command it was given."""
 
@@ -143,7 +146,7 @@ class Controller:
         asked = Command.of([float(v) for v in np.asarray(command, dtype=float).reshape(-1)])
         low, high = (np.array(bound) for bound in zip(*self.command_ranges))
         clipped = Command(*np.clip(np.array(asked), low, high).tolist())
-        if clipped != asked:
+        if np.abs(np.subtract(clipped, asked)).max() > CLIP_TOLERANCE:
             self.clipped_commands += 1
         self.command = clipped
         self.gait.set_command(clipped)

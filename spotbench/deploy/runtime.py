@@ -10,19 +10,31 @@ pose over SIT_SECONDS); release every servo (PCA9685 full-off: the servos stop h
 tick runs on the fixed-rate schedule (spotbench.deploy.schedule) and reads the IMU, so the
 attitude filter and the tilt check run from the first stand-up step.
 
-What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C) or
-SIGTERM; roll or pitch beyond the tilt at which the training ended an episode as a fall (the
-export's termination.max_tilt); the IMU silent for MAX_SILENCE_S (spotbench.deploy.i2c: a read
-failing twice before that holds the last reading for the tick, the tilt check included). Each of
-them sits the robot down first; a second signal during the sit-down releases the servos at
-once. A channel whose write fails holds its last pulse; one silent for MAX_SILENCE_S ends the
-run at once, since the sit-down could not be trusted. Whatever else happens (an exception), the
-servos are released on the way out: OE raised where the board's OE pin is wired
-(spotbench.deploy.output_enable; it needs no I2C, but holds only while this process does), and
-the full-off write, tried RELEASE_ATTEMPTS times RELEASE_INTERVAL_S apart; a full-off write that
-never got through, or an OE pin that failed, is said in the summary, and the command exits
-non-zero. Every pulse sent is clipped to the calibration's limits
-(Calibration.pulse_widths) before it reaches the chip.
+What ends the walk, each with a one-line reason: the --seconds asked for; SIGINT (Ctrl-C),
+SIGTERM or SIGHUP (the terminal hung up: an SSH session that dropped; left ignored under nohup);
+the operator gone or a stop button or quit key (spotbench.deploy.operator); roll or pitch beyond
+the tilt at which the training ended an episode as a fall (the export's termination.max_tilt);
+the IMU silent for MAX_SILENCE_S (spotbench.deploy.i2c: a read failing twice before that holds
+the last reading for the tick, the tilt check included). Each of them sits the robot down
+first; a second SIGINT or SIGTERM during the sit-down releases the servos at once (a repeated
+SIGHUP does not: the shell passes the hangup on too). A channel whose write fails holds its last
+pulse; one silent for MAX_SILENCE_S ends the run at once, since the sit-down could not be
+trusted. Whatever else happens (an exception), the servos are released on the way out: OE raised
+where the board's OE pin is wired (spotbench.deploy.output_enable; it needs no I2C, but holds
+only while this process does), and the full-off write, tried RELEASE_ATTEMPTS times
+RELEASE_INTERVAL_S apart; a full-off write that never got through, or an OE pin that failed, is
+said in the summary, and the command exits non-zero. Every pulse sent is clipped to the
+calibration's limits (Calibration.pulse_widths) before it reaches the chip.
+
+A steering export (one that takes a velocity command) walks to the command of its source
+(spotbench.deploy.operator: a fixed command, a timed sequence, a gamepad, a keyboard; the zero
+command when none is given), polled every tick from the stand-up on with the walk's time, and
+passed through the shared CommandLimiter (the trained ranges, the gait's slew rates) into the
+controller. A stop during its walk that is not a fall or an outage (the --seconds, a signal, the
+operator gone, a stop button or key) first ramps the command to zero at the slew rates, stands
+one gait period (every foot back on its neutral point), then sits down; a SIGINT or SIGTERM
+during that ramp sits it down at once. The source is closed (a terminal's mode restored) on
+every way out.
 
 The same function drives the simulator in the rehearsal (spotbench.evaluate.rehearsal), through
 an emulated bus and the simulator's clock: nothing here knows which.
@@ -50,15 +62,21 @@ from spotbench.deploy.i2c import HardwareError, I2CBus, RetryingBus, Silence
 from spotbench.deploy.imu import BodyImu, ImuReading
 from spotbench.deploy.level import rotation_angle
 from spotbench.deploy.mpu6050 import DEFAULT_ADDRESS as IMU_ADDRESS
+from spotbench.deploy.operator import CommandLimiter, CommandLimits, CommandSource, FixedCommand
 from spotbench.deploy.output_enable import OutputEnable
 from spotbench.deploy.pca9685 import DEFAULT_ADDRESS as PCA_ADDRESS
 from spotbench.deploy.pca9685 import Pca9685
 from spotbench.deploy.schedule import Schedule, Tick
 from spotbench.deploy.steplog import DRY_RUN, SIT, STAND, WALK, StepLog
 from spotbench.errors import UsageError
+from spotbench.gait.command import Command
 
 DRY_RUN_PRINT_S = 0.5
 """--dry-run prints the sensors twice a second."""
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+ESCALATING = ("SIGINT", "SIGTERM")
+"""Signals that, repeated during a stop, hurry it (a person pressing Ctrl-C again, a service
+manager insisting); a repeated SIGHUP is the same hangup passed on by the shell."""
 RELEASE_ATTEMPTS = 10
 RELEASE_INTERVAL_S = 0.1
 """Tries of the full-off write, this far apart (about 1 s in all), before the run says the
@@ -89,6 +107,19 @@ def termination_tilt(controller: Controller, override: float | None = None, expo
 def sensor_segments(controller: Controller) -> list[str]:
     """The readings the policy needs from the robot's sensors (imu, contacts, ...)."""
     return list(controller.readings(np.zeros(controller.observation_dim)))
+
+
+def check_source(controller: Controller, source: CommandSource | None) -> CommandSource | None:
+    """The command source a run uses: refused for an export that takes no command; the zero
+    command for a steering export given none."""
+    if source is not None and not controller.takes_command:
+        raise UsageError(
+            f"{source.name}: this export was trained without commands and takes none "
+            "(a steering export comes from a *-steer scenario)"
+        )
+    if source is None and controller.takes_command:
+        return FixedCommand(Command())
+    return source
 
 
 def check_feet(controller: Controller, has_feet: bool) -> None:
@@ -146,6 +177,11 @@ class RunResult:
     outage: bool = False
     """A chip stayed silent for MAX_SILENCE_S and ended the walk."""
     log: StepLog = field(default_factory=StepLog)
+    command_source: str = ""
+    """Where a steering export's commands came from (CommandSource.name); empty for an export
+    that takes none."""
+    clipped: int = 0
+    """Commands asked outside the trained ranges, clipped to them (CommandLimiter)."""
 
     @property
     def failed(self) -> bool:
@@ -169,12 +205,14 @@ class RunResult:
             f"retried, failed twice in {self.imu_misses} IMU reads and {self.write_misses} servo frames; "
             f"compute median {1e3 * float(np.median(compute)):.2f} ms, max {1e3 * float(compute.max()):.2f} ms; "
             f"period mean {1e3 * float(np.mean(period)):.2f} ms, max {1e3 * float(np.max(period)):.2f} ms"
+            + (f"; commands: {self.command_source}, {self.clipped} clipped" if self.command_source else "")
         )
 
 
 class StopSignals:
-    """SIGINT and SIGTERM, while installed, are requests to stop, counted, not exceptions: the
-    loop decides what a stop means in each phase."""
+    """SIGINT, SIGTERM and SIGHUP, while installed, are requests to stop, counted, not exceptions:
+    the loop decides what a stop means in each phase. A SIGHUP ignored when they are installed
+    (nohup) stays ignored."""
 
     def __init__(self) -> None:
         self.received: list[str] = []
@@ -186,7 +224,9 @@ class StopSignals:
     def installed(self) -> Iterator[StopSignals]:
         previous = {}
         try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in STOP_SIGNALS:
+                if sig == signal.SIGHUP and signal.getsignal(sig) == signal.SIG_IGN:
+                    continue
                 previous[sig] = signal.signal(sig, self._on_signal)
         except ValueError:  # not the main thread: Ctrl-C stays an exception, which still releases
             pass
@@ -198,7 +238,7 @@ class StopSignals:
 
 
 def _describe_signal(name: str) -> str:
-    return "SIGINT (Ctrl-C)" if name == "SIGINT" else name
+    return {"SIGINT": "SIGINT (Ctrl-C)", "SIGHUP": "SIGHUP (the terminal hung up)"}.get(name, name)
 
 
 def _start_imu(bus: I2CBus, options: RunOptions, clock: Clock, dt: float) -> BodyImu:
@@ -236,14 +276,34 @@ def _row(tick: Tick, start: float, phase: int, reading: ImuReading, contacts: np
         "attitude": np.array([reading.roll, reading.pitch]),
         "contacts": np.full(4, np.nan) if contacts is None else contacts,
         "period": tick.period,
+        "command": np.full(3, np.nan),
+        "asked": np.full(3, np.nan),
+        "source": "",
     }
 
 
 class _Robot:
     """One run's state: the phase, the last command sent, why it is ending."""
 
-    def __init__(self, controller: Controller, pca: Pca9685, options: RunOptions, result: RunResult) -> None:
+    def __init__(
+        self,
+        controller: Controller,
+        pca: Pca9685,
+        options: RunOptions,
+        result: RunResult,
+        source: CommandSource | None = None,
+    ) -> None:
         self.controller, self.pca, self.options, self.result = controller, pca, options, result
+        self.source = source
+        self.limiter = CommandLimiter(CommandLimits.of(controller), controller.control_dt) if source else None
+        self.asked = Command()
+        """What the source asked at this tick (before the limits)."""
+        self.stopping = ""
+        """Why the steered walk is ramping down to a stop ("" while it is not)."""
+        self.still = 0
+        self.still_steps = int(round(controller.gait.config.period / controller.control_dt))
+        """Ticks the robot stands at the zero command before it sits down: one gait period."""
+        self.stand_steps = int(round(options.stand_seconds / controller.control_dt))
         self.dt = controller.control_dt
         self.rest = poses.rest_pose()
         self.stand = controller.reset()
@@ -289,8 +349,19 @@ class _Robot:
         return True
 
     def stop(self, reason: str, fell: bool = False) -> None:
+        """Sit down now."""
         self.result.reason, self.result.fell = reason, fell
         self.phase, self.phase_step, self.sit_from = SIT, 0, self.sent
+
+    def request_stop(self, reason: str) -> None:
+        """End the run for `reason`: a steered walk ramps its command to zero and stands first;
+        otherwise it sits down now. Nothing changes for a stop already under way."""
+        if self.phase == SIT or self.stopping:
+            return
+        if self.phase == WALK and self.limiter is not None:
+            self.stopping = reason
+        else:
+            self.stop(reason)
 
     def command(self, reading: ImuReading, contacts: np.ndarray | None, row: dict[str, Any]) -> np.ndarray | None:
         """This tick's joint targets, or None when the sit-down is over."""
@@ -300,11 +371,10 @@ class _Robot:
             if worst > o.max_tilt:
                 axis = "roll" if abs(reading.roll) >= abs(reading.pitch) else "pitch"
                 value = reading.roll if axis == "roll" else reading.pitch
-                self.stop(
-                    f"fell: {axis} {value:+.2f} rad, beyond the training's termination tilt {o.max_tilt} rad", True
-                )
+                fell = f"fell: {axis} {value:+.2f} rad, beyond the training's termination tilt {o.max_tilt} rad"
+                self.stop(f"{self.stopping}; then {fell}" if self.stopping else fell, True)
             elif self.walk_limit is not None and self.result.walk_steps >= self.walk_limit:
-                self.stop(f"walked the {o.seconds:g} s asked for")
+                self.request_stop(f"walked the {o.seconds:g} s asked for")
         if self.phase == STAND:
             steps = int(round(o.stand_seconds / self.dt))
             if self.phase_step < steps:
@@ -312,7 +382,14 @@ class _Robot:
                 return poses.blend(self.rest, self.stand, self.phase_step / steps)
             self.phase = WALK
             c.reset()
+        if self.phase == WALK and self.stopping and self.still >= self.still_steps:
+            self.stop(self.stopping)
         if self.phase == WALK:
+            if self.limiter is not None and self.source is not None:
+                command = self.limiter.step(Command() if self.stopping else self.asked)
+                c.set_command(command)
+                self.still += bool(self.stopping) and command.is_zero()
+                row.update(command=np.array(command), source="stop" if self.stopping else self.source.name)
             readings = {"imu": reading.values()}
             if contacts is not None and "contacts" in sensor_segments(c):
                 readings["contacts"] = contacts
@@ -336,12 +413,46 @@ def run(
     feet: Feet | None = None,
     log: StepLog | None = None,
     output_enable: OutputEnable | None = None,
+    source: CommandSource | None = None,
 ) -> RunResult:
     """Stand up, walk, sit down, release (module docstring). Hardware faults found before any
     servo moved raise HardwareError; once the servos are driven, the run ends released.
-    `output_enable` is the board's OE pin where it is wired: held high until the chip runs."""
-    check_feet(controller, feet is not None)
+    `output_enable` is the board's OE pin where it is wired: held high until the chip runs.
+    `source` gives a steering export its commands (spotbench.deploy.operator); it is closed when
+    the run ends, however it ends."""
+    try:
+        check_feet(controller, feet is not None)
+        source = check_source(controller, source)
+    except BaseException:
+        if source is not None:
+            source.close()
+        raise
     result = RunResult("", log=log if log is not None else StepLog())
+    if source is not None:
+        result.command_source = source.name
+        result.log.meta.update(
+            command_source=source.name,
+            command_ranges=np.array(CommandLimits.of(controller).ranges),
+            command_accel=np.array(CommandLimits.of(controller).accel),
+        )
+    try:
+        _run(bus, controller, options, clock, feet, output_enable, source, result)
+    finally:
+        if source is not None:
+            source.close()
+    return result
+
+
+def _run(
+    bus: I2CBus,
+    controller: Controller,
+    options: RunOptions,
+    clock: Clock,
+    feet: Feet | None,
+    output_enable: OutputEnable | None,
+    source: CommandSource | None,
+    result: RunResult,
+) -> None:
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
     retrying = RetryingBus(bus)
     pca = Pca9685(retrying, options.pca_address)
@@ -349,7 +460,7 @@ def run(
     imu = _start_imu(retrying, options, clock, controller.control_dt)
     result.chip = imu.chip.chip
     signals = StopSignals()
-    robot = _Robot(controller, pca, options, result)
+    robot = _Robot(controller, pca, options, result, source)
     with signals.installed():
         try:
             _check_level(*imu.calibrate(clock), options.max_tilt)
@@ -367,7 +478,12 @@ def run(
         finally:
             if result.released:
                 _release(pca, output_enable, clock, result)
+            if source is not None:
+                source.close()
             result.retries = retrying.retries
+            if robot.limiter is not None:
+                result.clipped = robot.limiter.clipped
+                result.log.meta.update(clipped_commands=result.clipped)
             result.log.meta.update(
                 reason=result.reason,
                 release=result.release,
@@ -378,7 +494,6 @@ def run(
                 write_misses=result.write_misses,
             )
             result.log.save()
-    return result
 
 
 def _release(pca: Pca9685, output_enable: OutputEnable | None, clock: Clock, result: RunResult) -> None:
@@ -439,9 +554,27 @@ class _HeldImu:
         return self.last, False
 
 
+def _on_signals(robot: _Robot, names: list[str]) -> bool:
+    """Act on the signals received since the last tick; True: release at once."""
+    result = robot.result
+    for name in names:
+        text = _describe_signal(name)
+        if robot.phase != SIT and not robot.stopping:
+            robot.request_stop(f"{text} during the {'stand-up' if robot.phase == STAND else 'walk'}")
+        elif name not in ESCALATING:
+            continue  # the same hangup again
+        elif robot.phase == SIT:
+            result.reason += f"; {text} during the sit-down: released at once"
+            return True
+        else:
+            robot.stop(f"{robot.stopping}; {text} during the stop: sat down at once")
+    return False
+
+
 def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals: StopSignals) -> None:
     result, controller = robot.result, robot.controller
     schedule = Schedule(clock, controller.control_dt)
+    walk_start = schedule.start + robot.stand_steps * controller.control_dt
     seen = 0
     sensors = _HeldImu(imu, clock, result)
     while True:
@@ -455,14 +588,16 @@ def _loop(robot: _Robot, imu: BodyImu, feet: Feet | None, clock: Clock, signals:
             else:
                 robot.stop(sensors.silent)
         if len(signals.received) > seen:
-            seen = len(signals.received)
-            name = _describe_signal(signals.received[-1])
-            if robot.phase == SIT:
-                result.reason += f"; {name} during the sit-down: released at once"
+            new, seen = signals.received[seen:], len(signals.received)
+            if _on_signals(robot, new):
                 break
-            robot.stop(f"{name} during the {'stand-up' if robot.phase == STAND else 'walk'}")
         row = _row(tick, schedule.start, robot.phase, reading, contacts)
         row.update(obs=np.full(controller.observation_dim, np.nan), action=np.full(14, np.nan), imu_held=imu_held)
+        if robot.source is not None and robot.phase != SIT:
+            robot.asked = robot.source.poll(tick.deadline - walk_start)
+            row["asked"] = np.array(robot.asked)
+            if robot.source.stopped:
+                robot.request_stop(robot.source.stopped)
         q = robot.command(reading, contacts, row)
         if q is None:
             break
@@ -488,11 +623,37 @@ def dry_run(
     report: Callable[[str], None],
     feet: Feet | None = None,
     log: StepLog | None = None,
+    source: CommandSource | None = None,
 ) -> RunResult:
     """The sensors, read and printed at the control rate's schedule, no servo driven: the
     PCA9685 is only looked for. Ends after --seconds, at a signal, or when the IMU has been
-    silent for MAX_SILENCE_S (a read failing twice before that holds the last reading)."""
+    silent for MAX_SILENCE_S (a read failing twice before that holds the last reading). With a
+    command `source` (a gamepad, a keyboard), each line also shows the command it asks for after
+    the limits, which is how a gamepad's mapping is checked with no servo moving; the operator
+    gone, or its stop, ends it too."""
+    try:
+        source = check_source(controller, source) if source is not None else None
+        return _dry_run(bus, controller, options, clock, report, feet, log, source)
+    finally:
+        if source is not None:
+            source.close()
+
+
+def _dry_run(
+    bus: I2CBus,
+    controller: Controller,
+    options: RunOptions,
+    clock: Clock,
+    report: Callable[[str], None],
+    feet: Feet | None,
+    log: StepLog | None,
+    source: CommandSource | None,
+) -> RunResult:
     result = RunResult("", log=log if log is not None else StepLog())
+    limiter = CommandLimiter(CommandLimits.of(controller), controller.control_dt) if source is not None else None
+    if source is not None:
+        result.command_source = source.name
+        result.log.meta.update(command_source=source.name)
     where = "" if options.bus_number is None else f" on I2C bus {options.bus_number}"
     retrying = RetryingBus(bus)
     Pca9685(retrying, options.pca_address).check(where)
@@ -513,11 +674,19 @@ def dry_run(
             schedule = Schedule(clock, controller.control_dt)
             sensors = _HeldImu(imu, clock, result)
             limit = None if options.seconds is None else int(round(options.seconds / controller.control_dt))
-            while not signals.received and not sensors.silent and (limit is None or result.steps < limit):
+            stopped = ""
+            while not (signals.received or sensors.silent or stopped) and (limit is None or result.steps < limit):
                 tick = schedule.wait()
                 reading, imu_held = sensors.read(tick.deadline)
                 contacts = feet.read() if feet is not None else None
                 row = _row(tick, schedule.start, DRY_RUN, reading, contacts)
+                command_text = ""
+                if source is not None and limiter is not None:
+                    asked = source.poll(tick.deadline - schedule.start)
+                    command = limiter.step(asked)
+                    stopped = source.stopped
+                    row.update(asked=np.array(asked), command=np.array(command), source=source.name)
+                    command_text = "  command " + " ".join(f"{v:+.2f}" for v in command)
                 row.update(compute=clock.now() - tick.woke, imu_held=imu_held)
                 schedule.finish(tick)
                 row["busy"] = clock.now() - tick.woke
@@ -529,7 +698,7 @@ def dry_run(
                         + " ".join(f"{v:+.3f}" for v in reading.gyro)
                         + " rad/s  accel "
                         + " ".join(f"{v:+.2f}" for v in reading.accel)
-                        + f" m/s^2{feet_text}"
+                        + f" m/s^2{feet_text}{command_text}"
                         + (" (this read failed: the last reading held)" if imu_held else "")
                     )
                 result.steps += 1
@@ -537,7 +706,7 @@ def dry_run(
             if signals.received:
                 result.reason = _describe_signal(signals.received[0])
             else:
-                result.reason = sensors.silent or f"read for {options.seconds:g} s"
+                result.reason = sensors.silent or stopped or f"read for {options.seconds:g} s"
         finally:
             result.retries = retrying.retries
             result.log.meta.update(reason=result.reason, retries=result.retries, imu_misses=result.imu_misses)

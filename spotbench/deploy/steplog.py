@@ -11,18 +11,26 @@ One array per field, one row per tick (stand-up, walk and sit-down; PHASES names
   lateness   s from the deadline to the command ready             busy     s from waking to the writes' end
   period     s since the previous tick woke
   imu_held   the IMU read failed: the last reading stands in      write_failed  the pulse writes failed
+  command    (3,) vx, vy, wz given to a steering policy this tick, after the limits (nan outside
+             the walk, and for an export that takes no command)
+  asked      (3,) what the command source asked this tick, before the limits (nan when not polled)
+  source     who gave the command: the source's name, "stop" while a stop ramps it to zero, ""
 and, once: control_dt, reason (why it stopped), gyro_bias, mount (--mount's chip -> body rotation),
 level (the level rotation applied after it, spotbench.deploy.level; the identity without one), chip,
 overruns, missed, retries (block transfers that needed a second try), imu_misses and
 write_misses (reads and frames that failed twice, ridden out), release (how the servos were
-released), release_error and oe_error (empty unless the full-off write, or the OE pin, failed).
+released), release_error and oe_error (empty unless the full-off write, or the OE pin, failed);
+for a steering export also command_source (the source's name), command_ranges and command_accel
+(the limits: trained ranges, slew rates) and clipped_commands.
 The file is written when the run ends, also when it ends by a signal or an error, under a
 temporary name renamed into place (spotbench.fileio), so a reader finds the whole log or none.
 
 `replay` puts the logged observations of the walk back through an export's controller and
 compares what it does with what the robot did: the same actions and joint targets, and the same
 gait phases in the observation, show that the log and the export belong together and that the
-robot ran the policy it was given.
+robot ran the policy it was given. A steering export is given each tick's logged command before
+its observation is rebuilt, so the command segment is checked with the phases, and the gait
+steers as it did on the robot.
 """
 
 from __future__ import annotations
@@ -99,6 +107,8 @@ def describe(log: dict[str, np.ndarray]) -> str:
 
     phases = log.get("phase", np.zeros(0))
     parts = [f"the run stopped: {meta('reason') or 'no reason recorded'}"]
+    if meta("command_source"):
+        parts.append(f"commands: {meta('command_source')}")
     parts.append(f"{len(phases)} steps ({int((phases == WALK).sum())} walking)")
     if "held" in log:
         parts.append(f"{int(np.sum(log['held']))} held")
@@ -126,9 +136,18 @@ def replay(log: dict[str, np.ndarray], controller: Controller) -> Replay:
             f"the log's policy read {observations.shape[1]} values every {float(log['control_dt'])} s; "
             f"this export reads {controller.observation_dim} every {controller.control_dt} s: not the export it ran"
         )
+    commands: np.ndarray | list[None] = [None] * len(observations)
+    if controller.takes_command:
+        if "command" not in log:
+            raise UsageError("the log records no commands: it was not written by a steering run of this export")
+        commands = log["command"][walk]
     controller.reset()
     action = target = phase = 0.0
-    for obs, logged_action, logged_target in zip(observations, log["action"][walk], log["targets"][walk]):
+    for obs, command, logged_action, logged_target in zip(
+        observations, commands, log["action"][walk], log["targets"][walk]
+    ):
+        if command is not None:
+            controller.set_command(command)
         own = controller.observation(**controller.readings(obs))
         phase = max(phase, float(np.abs(own - obs).max()))
         q = controller.step(obs)

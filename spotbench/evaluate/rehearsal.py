@@ -27,6 +27,13 @@ emulated I2C hardware: `spotbench robot sim`, and the tests of the robot side en
 the ground. A chip glued a few degrees off is `chip_mount=rotation_matrix(...) @ mount`: the
 emulated chip then sits turned by that small rotation from where the mount says.
 
+A steering export takes its commands from the same sources as `robot run`
+(spotbench.deploy.operator: `source`): a fixed command, a timed sequence, a gamepad on a FIFO or
+pty that a test or a script feeds with joystick events, a keyboard on a terminal. A source a
+person drives (`live`) runs the simulation in real time, so that keys and sticks act as they
+would on the robot. Rehearsal.path has the simulated body's planar pose at every tick, for the
+heading a turn achieved and the way a sideways step went.
+
 Commands act on the servos from the start of the tick whose writes sent them: the bus time is in
 the loop's timing, not in the servos' delay. After the release the simulated servos keep their
 last target (the simulator has no limp servo); the rehearsal ends there.
@@ -52,6 +59,7 @@ from spotbench.deploy.calibration import Calibration
 from spotbench.deploy.controller import Controller
 from spotbench.deploy.imu import CALIBRATION_SAMPLES
 from spotbench.deploy.mounting import DEFAULT_MOUNT, parse_mount
+from spotbench.deploy.operator import CommandSource
 from spotbench.deploy.runtime import RunOptions, RunResult, run, termination_tilt
 from spotbench.deploy.runtime import dry_run as run_dry
 from spotbench.deploy.steplog import WALK, StepLog
@@ -289,8 +297,13 @@ class SimulatedRobot:
         self.pulses_seen: list[np.ndarray] = []
         self.truth: list[tuple[float, float, float, float, bool]] = []
         """At each IMU burst: time, true roll, pitch, body x, the simulator's fall test."""
+        self.poses: list[tuple[float, float, float]] = []
+        """At each IMU burst: the body's world x, y (m) and heading (yaw, rad)."""
         self.tip_over: tuple[float, float] | None = None
         self.real_time = False
+        """Render PyBullet's window and keep to the wall clock (--gui)."""
+        self.pace = False
+        """Keep to the wall clock without a window (a person drives the rehearsal)."""
         self._wall_start = time.perf_counter()
         self._reset_motion()
 
@@ -319,8 +332,9 @@ class SimulatedRobot:
         if self.tip_over is not None and self.time >= self.tip_over[0]:
             self._tip(self.tip_over[1])
             self.tip_over = None
-        if self.real_time:
-            self.env.render()
+        if self.real_time or self.pace:
+            if self.real_time:
+                self.env.render()
             delay = self._wall_start + self.time - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -351,6 +365,8 @@ class SimulatedRobot:
         s = self._state
         roll, pitch = roll_pitch(s.rotation)
         self.truth.append((self.time, roll, pitch, float(s.position[0]), self.fell()))
+        yaw = math.atan2(float(s.rotation[1, 0]), float(s.rotation[0, 0]))
+        self.poses.append((float(s.position[0]), float(s.position[1]), yaw))
         reading = self.env.imu.read(s.rotation, s.rotation @ self._rate, self._acc, self.rng)
         return reading[2:5], reading[5:8]
 
@@ -406,6 +422,19 @@ class Rehearsal:
     robot: SimulatedRobot
     lines: list[str] = field(default_factory=list)
     """What a dry run printed."""
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(ticks, 3) the body's world x, y (m) and heading (rad, unwrapped) at each tick's IMU read;
+    nan at a tick whose read failed."""
+
+    def walked(self) -> tuple[float, float, float]:
+        """From the first to the last walking tick: the distance forward and to the left (m) in
+        the body's axes at the first, and the change of heading (rad, counter-clockwise)."""
+        walk = (self.result.log.column("phase") == WALK) & ~np.isnan(self.path[:, 0])
+        if not walk.any():
+            return 0.0, 0.0, 0.0
+        (x0, y0, yaw0), (x1, y1, yaw1) = self.path[walk][0], self.path[walk][-1]
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        return c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), yaw1 - yaw0
 
 
 @dataclass
@@ -483,6 +512,8 @@ def rehearse(
     settle: float = 0.0,
     faults: BusFaults | None = None,
     output_enable: bool = False,
+    source: CommandSource | None = None,
+    real_time: bool | None = None,
 ) -> Rehearsal:
     """One run of `robot run` on the simulated robot. `start` "rest": spawned crouched in the
     rest pose, it stands up; "stand": spawned standing as every training episode starts (the
@@ -493,8 +524,45 @@ def rehearse(
     `robot run --dry-run` instead, for `seconds`, its printed lines in Rehearsal.lines; `settle`
     s pass after the spawn before the command starts (the robot set down, then started);
     `faults` makes I2C transfers fail (BusFaults); `output_enable` wires a GPIO line to the
-    board's OE pin (`robot run --oe-pin`)."""
+    board's OE pin (`robot run --oe-pin`); `source` gives a steering export its commands, and is
+    closed when the rehearsal ends; `real_time` keeps the simulation to the wall clock (default:
+    when a person drives the source, CommandSource.live; always with `gui`)."""
     mount = np.eye(3) if mount is None else mount
+    try:
+        return _rehearse(
+            controller, seed, seconds, start, terrain, randomize, gui, log_path, mount, chip_mount, who_am_i,
+            bus_hz, tip_over, max_tilt, clock_type, level, dry_run, settle, faults, output_enable, source,
+            (source is not None and source.live) if real_time is None else real_time,
+        )  # fmt: skip
+    finally:
+        if source is not None:
+            source.close()
+
+
+def _rehearse(
+    controller: Controller,
+    seed: int,
+    seconds: float | None,
+    start: str,
+    terrain: str,
+    randomize: bool,
+    gui: bool,
+    log_path: Path | None,
+    mount: np.ndarray,
+    chip_mount: np.ndarray | None,
+    who_am_i: int,
+    bus_hz: float,
+    tip_over: tuple[float, float] | None,
+    max_tilt: float | None,
+    clock_type: type[SimClock],
+    level: np.ndarray | None,
+    dry_run: bool,
+    settle: float,
+    faults: BusFaults | None,
+    output_enable: bool,
+    source: CommandSource | None,
+    real_time: bool,
+) -> Rehearsal:
     with _rig(
         controller,
         seed,
@@ -520,13 +588,14 @@ def rehearse(
         feet = SimulatedFeet(rig.robot) if rig.contact_sensing else None
         log = StepLog(log_path)
         lines: list[str] = []
+        rig.robot.pace = real_time and not gui
         if settle > 0.0:
             rig.clock.sleep_until(settle)
         if dry_run:
-            result = run_dry(rig.bus, controller, options, rig.clock, lines.append, feet, log)
+            result = run_dry(rig.bus, controller, options, rig.clock, lines.append, feet, log, source)
         else:
             oe = EmulatedOutputEnable(rig.pca) if output_enable else None
-            result = run(rig.bus, controller, options, rig.clock, feet, log, oe)
+            result = run(rig.bus, controller, options, rig.clock, feet, log, oe, source)
         outcome = _outcome(result, log, rig.pca, rig.robot)
         outcome.lines = lines
         return outcome
@@ -591,8 +660,11 @@ def _outcome(result: RunResult, log: StepLog, chip: EmulatedPca9685, robot: Simu
     fresh = ~log.column("imu_held").astype(bool)
     truth = np.full((len(log.rows), 5), np.nan)
     truth[fresh] = np.array(robot.truth[CALIBRATION_SAMPLES:]).reshape(-1, 5)[: int(fresh.sum())]
+    path = np.full((len(log.rows), 3), np.nan)
+    path[fresh] = np.array(robot.poses[CALIBRATION_SAMPLES:]).reshape(-1, 3)[: int(fresh.sum())]
+    path[fresh, 2] = np.unwrap(path[fresh, 2])
     walk = truth[(log.column("phase") == WALK) & fresh]
     distance = float(walk[-1, 3] - walk[0, 3]) if len(walk) else 0.0
     fell = bool(walk[:, 4].any())
     error = (log.column("attitude") - truth[:, 1:3] + math.pi) % (2.0 * math.pi) - math.pi
-    return Rehearsal(result, distance, fell, error, chip, robot)
+    return Rehearsal(result, distance, fell, error, chip, robot, path=path)
