@@ -134,3 +134,20 @@ def test_a_study_job_of_a_steering_scenario_tracks_and_exports(tmp_path):
     assert tracking_for(STEER) > 0 and tracking_for("flat-no-contact") == 0
     execute_job(job)
     assert is_done(job) and is_exported(out) and tracking_path(out, STEER).is_file()
+
+
+def test_train_steer_and_evaluate_on_the_command_line(tmp_path, capsys):
+    from spotbench.cli import main
+
+    run = tmp_path / "ars"
+    argv = ["train", "--algo", "ars", "--steer", "--sensing", "no-contact", "--steps", "800", "--horizon", "150"]
+    argv += ["--set", "n_delta=2", "--set", "n_top=1", "--workers", "1", "--eval-episodes", "1", "--no-progress"]
+    assert main([*argv, "--out", str(run)]) == 0
+    assert json.loads((run / "config.json").read_text())["scenario"] == STEER
+    assert main(["evaluate", str(run), "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "turn-left" in out and "against the commanded open-loop gait" in out
+    assert (run / "eval" / "open-loop" / tracking_path(run, STEER).name).is_file()
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate", str(run), "--engine", "mujoco"])
+    assert stop.value.code == 2 and "steering run" in capsys.readouterr().err

@@ -38,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", required=True, choices=ALGORITHMS, help="algorithm")
     p.add_argument("--terrain", choices=TERRAINS, default="flat", help="training terrain")
     p.add_argument("--sensing", choices=SENSING, default="contact", help="with or without the 4 foot-contact readings")
+    p.add_argument(
+        "--steer",
+        action="store_true",
+        help="train to follow velocity commands (the '-steer' scenario, docs/steering.md) instead of the paper's task",
+    )
     p.add_argument("--seed", type=seed, default=0, help="training seed")
     p.add_argument(
         "--engine", choices=ENGINES, default=DEFAULT_ENGINE, help="physics engine to train in (recorded in config.json)"
@@ -85,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
     path = train(
         args.algo,
-        scenario_name(args.terrain, args.sensing),
+        scenario_name(args.terrain, args.sensing, args.steer),
         args.seed,
         args.steps,
         args.out,

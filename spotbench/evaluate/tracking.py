@@ -247,3 +247,52 @@ def track_open_loop(
     config = replace(env_config_for(scenario, horizon, engine=engine), randomize=randomize)
     path = tracking_path(out_dir, scenario, randomize)
     return write_tracking(open_loop_policy(), config, path, OPEN_LOOP_LABEL, block(TRACKING, seeds), scenario)
+
+
+def print_tracking(path: Path, gait_path: Path | None = None) -> None:
+    """A tracking file as a table, per command: achieved against commanded, errors, drift, falls;
+    with `gait_path` (the commanded gait on the same seeds) each command's gait error beside, and
+    whether the policy tracks."""
+    data = read_json(path, what="a tracking evaluation")
+    gait = read_json(gait_path, what="a tracking evaluation") if gait_path is not None else None
+    s = data["summary"]
+    print(
+        f"{data['policy']} in {data['scenario']} ({'randomized' if data['randomize'] else 'nominal'}, "
+        f"{data['engine']}): {len(data['seeds'])} seeds per command, errors after {data['settle_s']:g} s -> {path}"
+    )
+    print(
+        f"{'command':13} {'commanded vx,vy,wz':>20} {'achieved vx,vy,wz':>22} {'error m/s':>10} "
+        + (f"{'gait':>8} " if gait else "")
+        + f"{'drift m':>8} {'falls':>5}"
+    )
+    names = [n for n in TRACKING_COMMANDS if n in s["commands"]] + [
+        n for n in s["commands"] if n not in TRACKING_COMMANDS
+    ]
+    for name in names:  # in the protocol's order (the JSON's keys are sorted)
+        c = s["commands"][name]
+        commanded = ",".join(f"{v:g}" for v in c["command"])
+        achieved = f"{c['mean_vx']:+.3f},{c['mean_vy']:+.3f},{c['mean_wz']:+.2f}"
+        beside = f"{gait['summary']['commands'][name]['error']:8.4f} " if gait else ""
+        print(f"{name:13} {commanded:>20} {achieved:>22} {c['error']:10.4f} {beside}{c['drift']:8.2f} {c['falls']:5d}")
+    print(f"all commands: tracking error {s['error']:.4f} m/s, drift {s['drift']:.2f} m, falls {s['falls']}")
+    if gait is not None:
+        mine = [TrackingEpisode(**e) for e in data["episodes"]]
+        theirs = [TrackingEpisode(**e) for e in gait["episodes"]]
+        c = compare_tracking(mine, theirs)
+        print(
+            f"against the commanded open-loop gait ({c.gait_error:.4f} m/s) on the same seeds: "
+            f"better by {c.gain:+.4f} m/s (2 SE {2 * c.gain_se:.4f}), falls {c.policy_falls} against "
+            f"{c.gait_falls}: {'tracks' if c.tracks else 'does not track better than the gait'}"
+        )
+
+
+def track_run_and_gait(run_dir: Path, seeds: int = TRACKING_SEEDS, randomize: bool = True) -> tuple[Path, Path]:
+    """`spotbench evaluate` of a steering run: its tracking (track_run), and the commanded gait's on
+    the same seeds and in the same environment, the reference print_tracking pairs it with, in
+    RUN/eval/open-loop/."""
+    path = track_run(run_dir, seeds, randomize)
+    data = read_json(path, what="a tracking evaluation")
+    config = replace(env_config_for(data["scenario"], int(data["horizon"]), engine=data["engine"]), randomize=randomize)
+    gait = Path(run_dir) / "eval" / "open-loop" / path.name
+    write_tracking(open_loop_policy(), config, gait, OPEN_LOOP_LABEL, data["seeds"], data["scenario"])
+    return path, gait
