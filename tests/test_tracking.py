@@ -148,6 +148,5 @@ def test_train_steer_and_evaluate_on_the_command_line(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "turn-left" in out and "against the commanded open-loop gait" in out
     assert (run / "eval" / "open-loop" / tracking_path(run, STEER).name).is_file()
-    with pytest.raises(SystemExit) as stop:
-        main(["evaluate", str(run), "--engine", "mujoco"])
-    assert stop.value.code == 2 and "steering run" in capsys.readouterr().err
+    assert main(["evaluate", str(run), "--engine", "mujoco"]) == 2
+    assert "steering run" in capsys.readouterr().err
