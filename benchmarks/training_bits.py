@@ -33,7 +33,6 @@ import argparse
 import hashlib
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -233,16 +232,8 @@ def main() -> None:
     training = not (args.kernels or args.smoke)
     names = SMOKE_SWITCHES if args.smoke else tuple(SWITCHES)
     work = KERNELS + (TRAINING if training else ())
-    vendor = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if "vendor_id" in line
-        ),
-        platform.processor(),
-    )
     blas = next((s.strip() for s in torch.__config__.show().splitlines() if "Math Kernel Library" in s), "no MKL")
-    print(f"{describe(cpu_record())}, vendor {vendor}; torch {torch.__version__}, {blas}")
+    print(f"{describe(cpu_record())}; torch {torch.__version__}, {blas}")  # the model, its vendor, its flags
     print(f"torch CPU capability: {torch.backends.cpu.get_cpu_capability()}; one thread per process\n")
     with tempfile.TemporaryDirectory() as tmp:
         rows: dict[str, tuple[dict[str, Any], Path]] = {}

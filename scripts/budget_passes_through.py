@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from spotbench.errors import UsageError
+from spotbench.machine import describe
 from spotbench.study.share import export_dir, is_exported
 from spotbench.train.milestones import milestone_dir
 from spotbench.train.rundir import RunDir
@@ -42,7 +43,7 @@ def _cpu(run: Path) -> str:
     """The CPU that finished a run, as its status.json says (runs made before it was recorded say nothing)."""
     status = json.loads((run / "status.json").read_text())
     cpu = status.get("cpu")
-    return str(cpu.get("model", "?")) if isinstance(cpu, dict) else "not recorded"
+    return describe(cpu) if isinstance(cpu, dict) else "not recorded"
 
 
 def compare(milestone_export: Path, reference_export: Path) -> tuple[bool, float, int, int]:

@@ -1,7 +1,7 @@
 """Copy the verdict study's tables from its report into the README and the pages of docs/, so that
 they say what the committed study says and no table is retyped by hand.
 
-    python scripts/readme_verdict.py            # rebuild docs/verdict-study's report, update the pages
+    python scripts/readme_verdict.py            # build the study's report in a temporary copy, update the pages
     python scripts/readme_verdict.py --check    # exit 1 if a page is behind the study's report
     python scripts/readme_verdict.py --smoke    # update copies of the pages in a temporary folder
 

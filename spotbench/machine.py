@@ -1,7 +1,9 @@
-"""Which CPU this is, in the terms that change what spotbench measures: its model, and the
-features that decide its speed and its last bits (AVX-512, AMX, native bfloat16). Measured
-rates (spotbench/study/rates.json) record it, so that a dry run on another CPU can say that the
-times it prints are another machine's. No torch and no PyBullet here: the dry run reads it.
+"""Which CPU this is, in the terms that change what spotbench measures: its model, its vendor
+(which decides MKL's kernels, and so a trained policy's last bits: docs/reproducibility.md), and
+the features that decide its speed and its last bits (AVX-512, AMX, native bfloat16). Measured
+rates (spotbench/study/rates.json) and every finished run's status.json record it, so that a dry
+run on another CPU can say that the times it prints are another machine's, and a reader can see
+which runs a machine can reproduce exactly. No torch and no PyBullet here: the dry run reads it.
 """
 
 from __future__ import annotations
@@ -42,17 +44,34 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+@cache
+def cpu_vendor() -> str | None:
+    """The CPU's vendor: Linux's vendor_id ('GenuineIntel', 'AuthenticAMD'), else the processor
+    string Python has, else None."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("vendor_id"):
+                return line.split(":", 1)[1].strip() or None
+    return platform.processor() or None
+
+
 def cpu_record() -> dict[str, Any]:
-    """This CPU as rates.json records it: {"model": ..., "flags": [the NOTABLE_FLAGS it has]}."""
-    return {"model": cpu_model(), "flags": [f for f in NOTABLE_FLAGS if f in cpu_flags()]}
+    """This CPU as rates.json and status.json record it: {"model": ..., "vendor": cpu_vendor(),
+    "flags": [the NOTABLE_FLAGS it has]}. Records made before spotbench recorded the vendor have
+    no "vendor"."""
+    return {"model": cpu_model(), "vendor": cpu_vendor(), "flags": [f for f in NOTABLE_FLAGS if f in cpu_flags()]}
 
 
 def describe(record: dict[str, Any]) -> str:
-    """'Intel(R) Xeon(R) Processor (AVX-512, native bfloat16)' for a cpu_record()."""
+    """'Intel(R) Xeon(R) Processor (GenuineIntel, AVX-512, native bfloat16)' for a cpu_record();
+    without the vendor where the record has none ('Intel(R) Xeon(R) Processor (AVX-512, native
+    bfloat16)')."""
     flags = set(record.get("flags", ()))
     simd = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
     bf16 = "native bfloat16" if flags & FAST_BF16_CPU_FLAGS else "no native bfloat16"
-    return f"{record.get('model', 'an unrecorded CPU')} ({simd}, {bf16})"
+    vendor = record.get("vendor")
+    return f"{record.get('model', 'an unrecorded CPU')} ({f'{vendor}, ' if vendor else ''}{simd}, {bf16})"
 
 
 def machine_line() -> str:

@@ -189,8 +189,9 @@ def test_the_cost_section_sums_each_runs_recorded_wall_time_by_its_cores_and_nam
 
     study = make_study(tmp_path / "study", provenance=with_workers)
     amd = {"model": "AMD EPYC", "flags": ["avx2", "fma", "avx512f", "avx512_bf16"]}
-    for seed, wall_s in ((0, 200.0), (1, 7200.0)):  # SAC's seed 2 keeps make_study's 300 s and records no CPU
-        status = {"state": "finished", "env_steps": 30_000, "wall_s": wall_s, "cpu": amd}
+    # SAC's seed 2 keeps make_study's 300 s and records no CPU; seed 1 its vendor too, as runs do from now on
+    for seed, wall_s, cpu in ((0, 200.0, amd), (1, 7200.0, amd | {"vendor": "AuthenticAMD"})):
+        status = {"state": "finished", "env_steps": 30_000, "wall_s": wall_s, "cpu": cpu}
         (study / "runs" / "sac" / "flat-contact" / f"seed{seed}" / "status.json").write_text(json.dumps(status))
     text = _report(study)
     section = text.split("## What it cost: training wall time", 1)[1].split("\n## ", 1)[0]
@@ -199,8 +200,8 @@ def test_the_cost_section_sums_each_runs_recorded_wall_time_by_its_cores_and_nam
     assert "| all | all scenarios | 9 | 5 min (3 min to 2.0 h) | 4.14 |" in section
     assert "| open-loop gait | all scenarios | — | no training | 0 |" in section
     assert (
-        "The CPU that finished each run: AMD EPYC (AVX-512, native bfloat16): 2 runs; not recorded (made before "
-        "spotbench recorded it): 7 runs." in section
+        "The CPU that finished each run: AMD EPYC (AVX-512, native bfloat16): 1 run; AMD EPYC (AuthenticAMD, "
+        "AVX-512, native bfloat16): 1 run; not recorded (made before spotbench recorded it): 7 runs." in section
     )
     (study / "runs" / "ppo" / "flat-contact" / "seed0" / "config.json").unlink()  # its cores are unknown now
     section = _report(study).split("## What it cost", 1)[1].split("\n## ", 1)[0]
@@ -288,6 +289,8 @@ def test_the_summary_comes_first_and_gives_the_claims_tables_verdicts(tmp_path):
     summary = text.split("## Summary\n", 1)[1].split("\n## ", 1)[0]
     assert "Verdicts at 30,000 env steps per run (the paper trained for 4,000,000), 4 to 5 runs per cell" in summary
     assert f"trained at commit `{COMMIT['sha'][:10]}`, one code (env fingerprint `{'e' * 16}`)" in summary
+    assert "![learning curves](fig2_learning_curves.png)" in summary  # the figure its section draws
+    assert "fig_robustness_heatmap.png" not in summary  # no stress results: no heat map
     claims = text.split("## The paper's claims beside ours", 1)[1]
     full = [line.split(" | ") for line in claims.splitlines() if line.startswith("| ") and "---" not in line][1:]
     short = [line.split(" | ") for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]

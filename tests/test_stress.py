@@ -11,6 +11,7 @@ import pytest
 
 from spotbench.cli import main
 from spotbench.evaluate.stress_families import FAMILIES, FAMILY
+from spotbench.report.build import summary
 from spotbench.report.data import Provenance, RunData, StudyData
 from spotbench.report.robustness import (
     ROBUSTNESS_CLAIMS,
@@ -166,6 +167,8 @@ def test_robustness_is_judged_from_curves_with_intervals_and_leave_one_out(tmp_p
     assert "P(ARS more robust than SAC)" in text and "| pushes (pushes) |" in text
     for name in ("heatmap", "imu_noise", "rough_ground", "pushes"):
         assert (tmp_path / "report" / f"fig_robustness_{name}.png").is_file()
+    shown = summary(data, list(rows.values()))  # the summary shows the section's heat map too
+    assert "![robustness per algorithm and family](fig_robustness_heatmap.png)" in shown
 
     views = owner_view(stress)
     sac = views[("sac", "flat-contact", 1)]

@@ -272,6 +272,44 @@ def test_a_plan_takes_this_cpus_rates_else_those_of_a_cpu_of_its_kind_and_record
     assert load_rates(cpu={"model": "Xeon", "flags": avx512}).cpu["model"].startswith("Intel")
 
 
+def test_a_cpu_record_names_its_vendor_and_still_takes_the_committed_rates_that_predate_it(tmp_path):
+    """Runs and rates record the CPU's vendor from now on; the committed rates.json's measurements
+    lack it, and a record of the same model and flags takes their rates without the note that they
+    are another CPU's, and replaces them when measured again. A record without one reads as before."""
+    import platform
+
+    from spotbench.study.estimate import RATES_FILE, format_plan, record_rates, same_cpu
+
+    cpuinfo = Path("/proc/cpuinfo")
+    lines = cpuinfo.read_text().splitlines() if cpuinfo.is_file() else []
+    vendors = [line.split(":", 1)[1].strip() for line in lines if line.startswith("vendor_id")]
+    record = cpu_record()
+    assert set(record) == {"model", "vendor", "flags"}
+    assert record["vendor"] == (vendors[0] if vendors else platform.processor() or None)
+    intel = {"model": "Intel(R) Xeon(R) Processor", "flags": ["avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16"]}
+    assert describe(intel) == "Intel(R) Xeon(R) Processor (AVX-512, native bfloat16)"
+    assert (
+        describe(intel | {"vendor": "GenuineIntel"})
+        == "Intel(R) Xeon(R) Processor (GenuineIntel, AVX-512, native bfloat16)"
+    )
+    assert not same_cpu(intel, intel | {"flags": ["avx2", "fma"]}) and not same_cpu(None, intel)
+
+    spec = PRESETS["quick"]
+    jobs = plan(spec, tmp_path / "q")
+    committed = json.loads(RATES_FILE.read_text())["measurements"]
+    for measured in committed:
+        this = measured["cpu"] | {"vendor": "GenuineIntel" if "Intel" in measured["cpu"]["model"] else "AuthenticAMD"}
+        rates = load_rates(cpu=this)
+        assert rates.cpu == measured["cpu"] and rates.machine == measured["machine"]
+        assert "not on this CPU" not in format_plan(spec, jobs, tmp_path, rates, 2, 2, cpu=this)
+    path = tmp_path / "rates.json"
+    path.write_text(RATES_FILE.read_text())
+    again = committed[-1] | {"cpu": committed[-1]["cpu"] | {"vendor": "AuthenticAMD"}, "source": "measured again"}
+    record_rates(again, path)
+    kept = json.loads(path.read_text())["measurements"]
+    assert len(kept) == len(committed) and kept[-1]["source"] == "measured again"
+
+
 def test_a_job_is_costed_at_the_measured_worker_count_nearest_its_own():
     """PPO measured at 1 and 2 workers: a one-worker job costs one core per measured step, a
     two-worker job two; a count never measured takes the nearest (the larger on a tie)."""

@@ -46,12 +46,12 @@ class RewardWeights:
     adding a term is one line here.
 
     forward 2.0 makes a good 0.3 m/s walk worth ~0.6 per step. The penalties are sized against
-    what the open-loop trot produces on flat ground (`spotbench walk --episodes 10`, README):
-    posture |roll|+|pitch| ~0.06 rad -> 0.06 per step, smoothness Sum qdd^2 ~1e5 rad^2/s^4 ->
-    0.1, slip (contact-point speed summed over stance feet) ~0.03 m/s -> 0.016; none outweighs
-    the forward term for that gait (asserted in tests/test_env.py). energy 0.01 per unit Sum u^2
-    costs a saturated action 0.14 per step. The fall penalty equals ~40 steps of good walking:
-    large enough that falling never pays.
+    what the open-loop trot produces on flat ground (`spotbench walk --episodes 10`,
+    docs/performance.md#the-open-loop-gait): posture |roll|+|pitch| ~0.06 rad -> 0.06 per step,
+    smoothness Sum qdd^2 ~1e5 rad^2/s^4 -> 0.1, slip (contact-point speed summed over stance
+    feet) ~0.03 m/s -> 0.016; none outweighs the forward term for that gait (asserted in
+    tests/test_env.py). energy 0.01 per unit Sum u^2 costs a saturated action 0.14 per step. The
+    fall penalty equals ~40 steps of good walking: large enough that falling never pays.
     """
 
     forward: float = _term(2.0, "forward_velocity", +1.0)

@@ -43,7 +43,7 @@ from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability
 from spotbench.report.markdown import table as _table
 from spotbench.report.policies import policies_section
 from spotbench.report.provenance import code_lines, commits, different_code, shared_env_fingerprint
-from spotbench.report.robustness import robustness_claims, robustness_section
+from spotbench.report.robustness import HEAT_MAP_FIGURE, load_stress, robustness_claims, robustness_section
 from spotbench.report.sensing import contact_claim, contact_section
 from spotbench.report.stats import (
     iqm_ci,
@@ -191,15 +191,19 @@ def _code(data: StudyData, out: Path) -> list[str]:
     return code_lines(data)
 
 
+LEARNING_CURVES_FIGURE = "fig2_learning_curves.png"
+"""The learning curves' figure, in the report folder (the summary shows it too)."""
+
+
 def _learning_curves(data: StudyData, out: Path) -> list[str]:
-    figures.learning_curves(data, out / "fig2_learning_curves.png", _caption(data), marks=data.spec.milestones)
+    figures.learning_curves(data, out / LEARNING_CURVES_FIGURE, _caption(data), marks=data.spec.milestones)
     return [
         "## Learning curves (paper Figure 2)",
         "",
         f"Evaluation return ({_curve_return(data)}) over environment steps: the IQM over seeds with its 95 % "
         "bootstrap band, each seed's own curve as a thin line, and the open-loop gait on the same episodes (dashed).",
         "",
-        "![learning curves](fig2_learning_curves.png)",
+        f"![learning curves]({LEARNING_CURVES_FIGURE})",
         "",
     ]
 
@@ -486,8 +490,10 @@ def _runs_per_cell(data: StudyData) -> str:
 
 def summary(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
     """The verdicts in short, before everything else: per claim the paper's numbers, our IQMs and
-    the verdict, with the budget, the seeds and the code behind them. Its rows are the claims
-    table's own, shortened, so that the two cannot disagree; the README's summary copies it."""
+    the verdict, with the budget, the seeds and the code behind them, then the learning curves and,
+    when the study has stress results, the robustness heat map (the figures their sections draw).
+    Its rows are the claims table's own, shortened, so that the two cannot disagree. The README
+    copies its claim and verdict columns, docs/verdict-study.md all of it (scripts/readme_verdict.py)."""
     trained = commits(run.provenance for run in data.runs.values())
     reason = different_code(data, data.spec.algos, data.scenarios)
     code = (
@@ -503,9 +509,23 @@ def summary(data: StudyData, rows: Sequence[ClaimRow]) -> list[str]:
         "each verdict and whether a larger budget could change it.",
         "",
     ]
-    return lines + _table(
-        ["claim (paper)", "paper's numbers", "ours (IQM over seeds)", "verdict"], [r.short() for r in rows]
-    )
+    lines += _table(["claim (paper)", "paper's numbers", "ours (IQM over seeds)", "verdict"], [r.short() for r in rows])
+    lines += [
+        "The learning curves (the report's *Learning curves*: the IQM over seeds with its 95 % bootstrap band, each "
+        "seed a thin line, the open-loop gait dashed):",
+        "",
+        f"![learning curves]({LEARNING_CURVES_FIGURE})",
+        "",
+    ]
+    if load_stress(data).runs:
+        lines += [
+            "How much of its nominal return each algorithm, and the open-loop gait, keeps under each perturbation "
+            "family beyond training (the report's *Robustness beyond training*; 1: all of it):",
+            "",
+            f"![robustness per algorithm and family]({HEAT_MAP_FIGURE})",
+            "",
+        ]
+    return lines
 
 
 def _steering_only_summary(data: StudyData) -> list[str]:

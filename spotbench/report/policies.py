@@ -1,7 +1,8 @@
 """The report's table of pretrained policies: every run of the study that keeps a pickle-free
 export (a shareable study's RUN/export), with its held-out return beside the open-loop gait's on
-the same episodes, and the best seed of each algorithm and scenario marked. The README's list of
-the verdict study's policies is this table.
+the same episodes, and the best seed of each algorithm and scenario marked. The list of the verdict
+study's policies in docs/verdict-study.md#the-pretrained-policies is this table (copied by
+scripts/readme_verdict.py).
 
 The evaluation seeds are the study's (spotbench.seeds.STUDY), which no training run ever sees.
 """

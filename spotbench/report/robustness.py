@@ -389,6 +389,10 @@ def _area_rows(stress: StressData, algos: Sequence[str]) -> list[list[str]]:
     return rows
 
 
+HEAT_MAP_FIGURE = "fig_robustness_heatmap.png"
+"""The section's algorithm x family heat map, in the report folder (the summary shows it too)."""
+
+
 def robustness_section(data: StudyData, out: Path) -> list[str]:
     """The section's Markdown, drawing its figures into `out`; nothing when the study has no stress
     results (`spotbench stress STUDY_DIR` makes them)."""
@@ -422,8 +426,8 @@ def robustness_section(data: StudyData, out: Path) -> list[str]:
     header = ["family", *(f"{a.upper()} robustness" for a in algos), "open-loop gait"]
     lines += table(header, _area_rows(stress, algos))
     caption = f"spotbench preset {data.spec.preset}: IQM over runs of each algorithm, every scenario"
-    heat_map(stress, algos, out / "fig_robustness_heatmap.png", caption)
-    lines += ["![robustness per algorithm and family](fig_robustness_heatmap.png)", ""]
+    heat_map(stress, algos, out / HEAT_MAP_FIGURE, caption)
+    lines += [f"![robustness per algorithm and family]({HEAT_MAP_FIGURE})", ""]
     header, rows = _improvement_rows(stress, algos)
     lines += ["Probability that one algorithm's run is more robust than another's (rliable's, 95 % CI):", ""]
     lines += table(header, rows)

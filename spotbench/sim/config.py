@@ -48,7 +48,7 @@ class TerrainConfig:
 
     Rough defaults: heights uniform in [0, 3 cm] on a 6 cm grid. Neighbouring vertices differ by up
     to 3 cm, close to the gait's 4 cm foot clearance: hard, yet the open-loop gait still makes
-    progress over it (its rough-terrain baseline is measured in the README).
+    progress over it (its rough-terrain baseline is measured in docs/performance.md#the-open-loop-gait).
     """
 
     kind: str = "flat"

@@ -80,13 +80,23 @@ def load_rates(path: Path = RATES_FILE, cpu: dict[str, Any] | None = None) -> Ra
         raise UsageError(f"{path} holds no measured rates: python benchmarks/training_speed.py --record measures them")
     flags = set(cpu.get("flags", ()))
     same_kind = [m for m in found if set((m.get("cpu") or {}).get("flags", ())) == flags]
-    return _rates(next((m for m in found if m.get("cpu") == cpu), (same_kind or found)[0]))
+    return _rates(next((m for m in found if same_cpu(m.get("cpu"), cpu)), (same_kind or found)[0]))
+
+
+def same_cpu(a: dict[str, Any] | None, b: dict[str, Any] | None) -> bool:
+    """Whether two CPU records (spotbench.machine.cpu_record) name the same CPU for its rates: the
+    same model and flags, whatever else they hold (the committed rates.json's records predate the
+    vendor, which the model name says in its wording anyway); None (not recorded) matches nothing."""
+    if a is None or b is None:
+        return False
+    return a.get("model") == b.get("model") and set(a.get("flags", ())) == set(b.get("flags", ()))
 
 
 def record_rates(measurement: dict[str, Any], path: Path = RATES_FILE) -> None:
-    """Put `measurement` (with its "cpu") into rates.json in place of the one of the same CPU,
-    keeping every other CPU's."""
-    kept = [m for m in _measurements(path) if m.get("cpu") != measurement["cpu"]] if Path(path).is_file() else []
+    """Put `measurement` (with its "cpu") into rates.json in place of the one of the same CPU
+    (same_cpu), keeping every other CPU's."""
+    found = _measurements(path) if Path(path).is_file() else []
+    kept = [m for m in found if not same_cpu(m.get("cpu"), measurement["cpu"])]
     write_json(path, {"measurements": [*kept, measurement]})
 
 
@@ -292,7 +302,7 @@ def machine_notes(spec: StudySpec, algos: Sequence[str], rates: Rates, cpu: dict
     """What the plan's times cannot know: that the rates come from another CPU than this one, and
     that this CPU has no native bfloat16 for a precision the spec pins."""
     notes = []
-    if rates.cpu != cpu:
+    if not same_cpu(rates.cpu, cpu):
         measured = describe(rates.cpu) if rates.cpu else "a CPU they do not name"
         notes.append(
             f"note: the rates were measured on {measured}, not on this CPU, {describe(cpu)}: the times above are "

@@ -101,7 +101,7 @@ class SACParams:
     gradients and stacked networks (spotbench.train.sac_update), "sb3" with SB3's own
     `SAC.train` and autograd, today's exact float32 update. The same mathematics: in float32
     the two agree to float rounding (tests/test_sac_update.py). Measured side by side on one core
-    by benchmarks/sac_speed.py (README, "Faster SAC"); with bfloat16 the lean update is what makes
+    by benchmarks/sac_speed.py (docs/performance.md#sacs-speed); with bfloat16 the lean update is what makes
     the study's SAC at least as fast as plain SB3 SAC despite CAPS's extra actor step."""
     precision: str = "auto"
     """Not in Table 1: the precision of the 256x256 products in the lean update: "bfloat16" where

@@ -9,7 +9,8 @@ the last checkpoint, and never leaves a half-written file.
     model.zip             the final model (and vecnormalize.pkl for ARS)
     status.json           {"state": "running"}, then {"state": "finished", "env_steps": ..., "wall_s":
                           training and learning-curve time, resumed parts summed, "cpu": the CPU
-                          that finished it (machine.cpu_record(); absent in runs made before)}
+                          that finished it (machine.cpu_record(): model, vendor, flags; absent in
+                          runs made before, without "vendor" in those made before it was kept)}
 """
 
 from __future__ import annotations
