@@ -4,6 +4,8 @@ if training is deterministic, that is the committed verdict-study run of the sam
 seed, to the bit. This compares the two exports array by array and says which CPU trained each.
 
     python scripts/budget_passes_through.py [--budget docs/budget-study] [--verdict docs/verdict-study]
+    python scripts/budget_passes_through.py --run runs/ars/flat-contact/seed0 --against RUN
+                                                      # one milestone against a 300 k run of your own
     python scripts/budget_passes_through.py --smoke   # a tiny short run against a tiny long one
 
 A milestone not exported yet (its run still training) is exported on the fly from its model into a
@@ -18,6 +20,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -87,6 +90,19 @@ def check(budget: Path, verdict: Path, milestone: int = MILESTONE) -> list[str]:
     return lines
 
 
+def against(run: Path, reference: Path, milestone: int = MILESTONE) -> str:
+    """One budget-study run's milestone against another run of that budget (a run directory,
+    exported on the fly, or an export)."""
+    kept = milestone_dir(run, milestone)
+    if RunDir(kept).state() != "finished":
+        raise UsageError(f"{run} has not kept its {milestone:,} milestone (yet)")
+    with tempfile.TemporaryDirectory(prefix="spotbench-budget-") as tmp:
+        theirs = reference if (reference / "controller.json").is_file() else _exported(reference, Path(tmp) / "theirs")
+        same, worst, mine, steps = compare(_exported(kept, Path(tmp)), theirs)
+    verdict_text = "identical" if same else f"differs (largest difference {worst:.3g})"
+    return f"{run}: {verdict_text}; env steps {mine:,} against {steps:,} of {reference}"
+
+
 def smoke() -> list[str]:
     """A tiny ARS run of 1,000 steps against a tiny 2,000-step run that keeps its 1,000 milestone."""
     from spotbench.study.share import share_run
@@ -94,7 +110,9 @@ def smoke() -> list[str]:
 
     with tempfile.TemporaryDirectory(prefix="spotbench-budget-smoke-") as tmp:
         root = Path(tmp)
-        options = dict(workers=1, eval_episodes=1, horizon=50, hyperparams={"n_delta": 4, "n_top": 2}, progress=False)
+        options: dict[str, Any] = dict(
+            workers=1, eval_episodes=1, horizon=50, hyperparams={"n_delta": 4, "n_top": 2}, progress=False
+        )
         for study, steps, milestones in (("verdict", 1000, ()), ("budget", 2000, (1000,))):
             run = train("ars", "flat-contact", 0, steps, root / study / "runs/ars/flat-contact/seed0", **options,
                         eval_every=steps // 2, milestones=milestones)  # fmt: skip
@@ -108,10 +126,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=Path, default=Path("docs/budget-study"))
     parser.add_argument("--verdict", type=Path, default=Path("docs/verdict-study"))
     parser.add_argument("--smoke", action="store_true", help="a tiny short run against a tiny long one")
+    parser.add_argument("--run", type=Path, help="one budget-study run (its path inside --budget), with --against")
+    parser.add_argument(
+        "--against", type=Path, help="a finished run of the milestone's budget (or its export) to compare --run with"
+    )
     args = parser.parse_args(argv)
     try:
+        if (args.run is None) != (args.against is None):
+            raise UsageError("--run and --against go together")
         if args.smoke:
             lines = smoke()
+        elif args.run is not None:
+            lines = [against(args.budget / args.run, args.against)]
         else:
             for folder in (args.budget, args.verdict):
                 if not folder.is_dir():
