@@ -103,7 +103,11 @@ BUDGET_MILESTONES = (300_000, 1_000_000, 2_000_000)
 
 STEER_STEPS = 300_000
 """The steering study's budget, one for all three algorithms (issue 41: at most 1 M), chosen from
-its pilot (docs/steering.md)."""
+its pilot (docs/steering.md: ARS and PPO seed 0 to 1 M with a 300 k milestone): at 300 k both
+already track the ten named commands better than the commanded gait (ARS 0.025 and PPO 0.017 m/s
+against the gait's 0.046, each gain over twice its standard error), and ARS's 1 M policy is only
+0.005 m/s better than its 300 k one; 300 k is also the verdict study's budget, at a third of 1 M's
+cost (9.7 core-hours against about 30 at the Intel Xeon's rates)."""
 
 
 @dataclass(frozen=True)
