@@ -58,8 +58,14 @@ from spotbench.evaluate.rehearsal import SimClock, rehearse
 from spotbench.gait.command import Command, parse_command_sequence
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMITTED = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob("docs/*/runs/*/*-steer/seed*/export"))
-"""Committed steering exports (none yet): every sim test below runs on each of them too."""
+COMMITTED = sorted(
+    {
+        (p.parts[-6], p.parts[-4], p.parts[-3]): str(p.relative_to(ROOT))  # study, algorithm, scenario
+        for p in sorted(ROOT.glob("docs/*/runs/*/*-steer/seed*/export"), reverse=True)
+    }.values()
+)
+"""The committed steering policies, one per algorithm (its lowest seed, so that the suite's time
+does not grow with the study): every sim test below runs on each of them too."""
 PLAIN = ROOT / "docs" / "verdict-study" / "runs" / "ars" / "flat-contact" / "seed4" / "export"
 """A committed export trained without commands."""
 DT = 0.02
