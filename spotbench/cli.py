@@ -123,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit"
     )
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="subcommand", required=True, parser_class=_Parser, metavar="COMMAND")
 
     walk = sub.add_parser(
         "walk",
@@ -222,7 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if isinstance(exc, UsageError):
                 message = str(exc)
             elif isinstance(exc, ModuleNotFoundError):
-                message = missing_extra(exc, getattr(args, "command", None))
+                message = missing_extra(exc, getattr(args, "subcommand", None))
             if message is None:
                 raise
             print(f"spotbench: error: {message}", file=sys.stderr)
