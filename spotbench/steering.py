@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -118,3 +118,33 @@ def compare_errors(
         policy_falls=int(policy_falls),
         gait_falls=int(gait_falls),
     )
+
+
+@dataclass
+class TrackingEpisode:
+    """One episode under one held command, as spotbench.evaluate.tracking measures it and the
+    report reads it back."""
+
+    command_name: str
+    command: tuple[float, float, float]
+    seed: int
+    rms_vx: float
+    rms_vy: float
+    rms_wz: float
+    error: float
+    """Planar velocity RMS error + FOOT_RADIUS x yaw-rate RMS error (m/s)."""
+    mean_vx: float
+    mean_vy: float
+    mean_wz: float
+    """Achieved means over the settled steps."""
+    drift: float
+    """Distance (m) from the commanded pose at the end of the episode."""
+    heading_drift: float
+    """Heading error (rad, wrapped to [-pi, pi]) at the end of the episode."""
+    fall: bool
+    survival_time: float
+    path: list[list[float]] = field(default_factory=list)
+    """[x, y, yaw] every PATH_STRIDE steps, from the start pose."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)

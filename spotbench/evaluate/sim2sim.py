@@ -64,7 +64,7 @@ from spotbench.fileio import read_json
 from spotbench.scenarios import TERRAINS, parse_scenario
 from spotbench.seeds import SIM2SIM, block
 from spotbench.sim.config import other_engine
-from spotbench.steering import OPEN_LOOP_LABEL, SETTLE_S, TRACKING_COMMANDS, TRACKING_SEEDS
+from spotbench.steering import OPEN_LOOP_LABEL, SETTLE_S, TRACKING_COMMANDS, TRACKING_SEEDS, seed_means
 from spotbench.train.fingerprint import environment_provenance
 
 RESULT_FILE = "sim2sim.json"
@@ -204,19 +204,11 @@ def tracking_episodes(rows: Sequence[dict[str, Any]]) -> list[TrackingEpisode]:
     return [TrackingEpisode(**{**row, "command": tuple(row["command"])}) for row in rows]
 
 
-def _per_seed(episodes: Sequence[TrackingEpisode], key: str) -> list[float]:
-    """Per seed, in seed order, the mean over its commands of `key` (as per_seed_error pairs them)."""
-    by_seed: dict[int, list[float]] = {}
-    for e in episodes:
-        by_seed.setdefault(e.seed, []).append(float(getattr(e, key)))
-    return [float(np.mean(v)) for _, v in sorted(by_seed.items())]
-
-
 def _tracking_gaps(rows: dict[str, list[TrackingEpisode]], own: str, other: str) -> dict[str, Any]:
     """The tracking error, drift and fall rate, per seed, in both engines with the gap; and each
     command's mean error in both."""
     out: dict[str, Any] = {
-        metric: gap(_per_seed(rows[own], key), _per_seed(rows[other], key))
+        metric: gap(*(list(seed_means((e.seed, getattr(e, key)) for e in rows[x]).values()) for x in (own, other)))
         for metric, key in (("error", "error"), ("drift", "drift"), ("fall_rate", "fall"))
     }
     per_command: dict[str, dict[str, float]] = {}
@@ -399,12 +391,7 @@ def format_sim2sim(result: dict[str, Any]) -> str:
         f"{gait + ': ' + own:>24} {other:>10} {'relative':>9}",
     ]
     for metric in METRICS:
-        p, g = result["gap"]["policy"][metric], result["gap"]["open_loop"][metric]
-        lines.append(
-            f"{LABELS[metric]:18} {_number(p['own']):>10} {_number(p['other']):>10} {_number(p['gap']):>10} "
-            f"{_percent(p['relative']):>9} {_number(2 * p['gap_se'], 3):>9}   "
-            f"{_number(g['own']):>24} {_number(g['other']):>10} {_percent(g['relative']):>9}"
-        )
+        lines.append(_gap_row(LABELS[metric], result["gap"]["policy"][metric], result["gap"]["open_loop"][metric]))
     for engine in (own, other):
         b = result["beats_open_loop"][engine]
         lines.append(
@@ -419,6 +406,16 @@ def format_sim2sim(result: dict[str, Any]) -> str:
     if "tracking" in result:
         lines += ["", *format_tracking(result)]
     return "\n".join(lines)
+
+
+def _gap_row(label: str, p: dict[str, Any], g: dict[str, Any]) -> str:
+    """One row of a gap table: the policy's value in both engines, its gap (absolute, relative,
+    2 SE), then the open-loop gait's in both and its relative gap."""
+    return (
+        f"{label:18} {_number(p['own']):>10} {_number(p['other']):>10} {_number(p['gap']):>10} "
+        f"{_percent(p['relative']):>9} {_number(2 * p['gap_se'], 3):>9}   "
+        f"{_number(g['own']):>24} {_number(g['other']):>10} {_percent(g['relative']):>9}"
+    )
 
 
 def format_tracking(result: dict[str, Any]) -> list[str]:
@@ -445,12 +442,7 @@ def format_tracking(result: dict[str, Any]) -> list[str]:
             f"{_percent(g_relative):>9}"
         )
     for metric, label in (("error", "all commands"), ("drift", "drift m"), ("fall_rate", "fall rate")):
-        p, g = mine[metric], gait[metric]
-        lines.append(
-            f"{label:18} {_number(p['own']):>10} {_number(p['other']):>10} {_number(p['gap']):>10} "
-            f"{_percent(p['relative']):>9} {_number(2 * p['gap_se'], 3):>9}   "
-            f"{_number(g['own']):>24} {_number(g['other']):>10} {_percent(g['relative']):>9}"
-        )
+        lines.append(_gap_row(label, mine[metric], gait[metric]))
     for engine in (own, other):
         c = t["comparison"][engine]
         lines.append(

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ from spotbench.steering import (
     TRACKING_COMMANDS,
     TRACKING_SEEDS,
     TrackingComparison,
+    TrackingEpisode,
     commanded_pose,
     compare_errors,
     seed_means,
@@ -58,35 +59,6 @@ from spotbench.steering import (
 
 FOOT_RADIUS = float(np.mean([math.hypot(x, y) for x, y in NEUTRAL_FEET_XY]))
 """Mean distance (m) from the body centre to a standing foot in the ground plane."""
-
-
-@dataclass
-class TrackingEpisode:
-    """One episode under one held command."""
-
-    command_name: str
-    command: tuple[float, float, float]
-    seed: int
-    rms_vx: float
-    rms_vy: float
-    rms_wz: float
-    error: float
-    """Planar velocity RMS error + FOOT_RADIUS x yaw-rate RMS error (m/s)."""
-    mean_vx: float
-    mean_vy: float
-    mean_wz: float
-    """Achieved means over the settled steps."""
-    drift: float
-    """Distance (m) from the commanded pose at the end of the episode."""
-    heading_drift: float
-    """Heading error (rad, wrapped to [-pi, pi]) at the end of the episode."""
-    fall: bool
-    survival_time: float
-    path: list[list[float]] = field(default_factory=list)
-    """[x, y, yaw] every PATH_STRIDE steps, from the start pose."""
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def track_episode(env: SpotMicroEnv, policy: Policy, name: str, command: Sequence[float], seed: int) -> TrackingEpisode:

@@ -25,7 +25,7 @@ from spotbench.scenarios import (
     paper_order,
     scenario_parts,
 )
-from spotbench.steering import tracking_path
+from spotbench.steering import TrackingEpisode, tracking_path
 from spotbench.study.jobs import cores_used
 from spotbench.study.layout import Session, load_spec, open_loop_dir, run_dir, sessions
 from spotbench.study.spec import StudySpec
@@ -63,29 +63,6 @@ class RunCost:
 
 
 @dataclass(frozen=True)
-class TrackedEpisode:
-    """One episode of a tracking evaluation, as spotbench.evaluate.tracking.TrackingEpisode wrote it
-    (the fields the report reads)."""
-
-    command_name: str
-    command: tuple[float, float, float]
-    seed: int
-    error: float
-    """Planar velocity RMS error + foot radius x yaw-rate RMS error (m/s), after the settling time."""
-    mean_vx: float
-    mean_vy: float
-    mean_wz: float
-    drift: float
-    """Distance (m) from the commanded pose at the end of the episode."""
-    heading_drift: float
-    """Heading error (rad) at the end of the episode."""
-    fall: bool
-    survival_time: float
-    path: tuple[tuple[float, float, float], ...]
-    """[x, y, yaw] every spotbench.steering.PATH_STRIDE control steps, from the start pose."""
-
-
-@dataclass(frozen=True)
 class Tracking:
     """A policy's tracking evaluation on the named commands (RUN/eval/tracking-<scenario>-randomized.json,
     open-loop/<scenario>/eval/ for the commanded gait)."""
@@ -93,7 +70,7 @@ class Tracking:
     file: Path
     seeds: tuple[int, ...]
     horizon: int
-    episodes: tuple[TrackedEpisode, ...]
+    episodes: tuple[TrackingEpisode, ...]
 
 
 @dataclass
@@ -246,6 +223,9 @@ TRACKED_KEYS = (
     "command_name",
     "command",
     "seed",
+    "rms_vx",
+    "rms_vy",
+    "rms_wz",
     "error",
     "mean_vx",
     "mean_vy",
@@ -267,20 +247,23 @@ def _number(value: Any) -> float:
     return float(value)
 
 
-def _tracked(record: Any) -> TrackedEpisode:
+def _tracked(record: Any) -> TrackingEpisode:
     if not isinstance(record, dict) or not set(TRACKED_KEYS) <= set(record):
         raise KeyError("episode")
     command = tuple(_number(v) for v in record["command"])
-    path = tuple(tuple(_number(v) for v in point) for point in record["path"])
+    path = [[_number(v) for v in point] for point in record["path"]]
     seed, fall = record["seed"], record["fall"]
     if len(command) != 3 or any(len(p) != 3 for p in path) or not isinstance(fall, bool):
         raise ValueError("episode")
     if isinstance(seed, bool) or not isinstance(seed, int) or not isinstance(record["command_name"], str):
         raise TypeError("episode")
-    return TrackedEpisode(
+    return TrackingEpisode(
         command_name=record["command_name"],
         command=command,  # type: ignore[arg-type]
         seed=seed,
+        rms_vx=_number(record["rms_vx"]),
+        rms_vy=_number(record["rms_vy"]),
+        rms_wz=_number(record["rms_wz"]),
         error=_number(record["error"]),
         mean_vx=_number(record["mean_vx"]),
         mean_vy=_number(record["mean_vy"]),
@@ -289,7 +272,7 @@ def _tracked(record: Any) -> TrackedEpisode:
         heading_drift=_number(record["heading_drift"]),
         fall=fall,
         survival_time=_number(record["survival_time"]),
-        path=path,  # type: ignore[arg-type]
+        path=path,
     )
 
 

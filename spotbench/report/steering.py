@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 
 from spotbench.fileio import atomic_path  # noqa: E402
 from spotbench.report.aggregate import OPEN_LOOP, Estimate  # noqa: E402
-from spotbench.report.data import StudyData, TrackedEpisode, Tracking  # noqa: E402
+from spotbench.report.data import StudyData, Tracking  # noqa: E402
 from spotbench.report.figures import COLORS  # noqa: E402
 from spotbench.report.markdown import fmt, fmt_estimate, fmt_probability, table  # noqa: E402
 from spotbench.report.stats import iqm, iqm_ci, probability_of_improvement, probability_of_improvement_ci  # noqa: E402
@@ -47,6 +47,7 @@ from spotbench.steering import (  # noqa: E402
     SETTLE_S,
     TRACKING_COMMANDS,
     TrackingComparison,
+    TrackingEpisode,
     commanded_pose,
     compare_errors,
     seed_means,
@@ -399,7 +400,7 @@ def steering_summary(data: StudyData) -> list[str]:
 # --- the figure ---------------------------------------------------------------------------------
 
 
-def _episode(tracking: Tracking, command: str, seed: int) -> TrackedEpisode | None:
+def _episode(tracking: Tracking, command: str, seed: int) -> TrackingEpisode | None:
     return next((e for e in tracking.episodes if e.command_name == command and e.seed == seed), None)
 
 

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from spotbench.envs.rollout import evaluate_policy, summarize
 from spotbench.envs.spot_env import SpotMicroEnv
-from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE, policy_from_model
+from spotbench.train.policies import policy_from_model, save_policy
 from spotbench.train.rundir import RunDir
 
 
@@ -79,9 +79,7 @@ class LearningCurve(BaseCallback):
         self.run.write_curve(self.rows)
 
         def save(folder: Path) -> None:
-            self.model.save(folder / MODEL_FILE)
-            if normalizer is not None:
-                normalizer.save(str(folder / NORMALIZER_FILE))
+            save_policy(self.model, folder)
             if self.algo == "sac":
                 self.model.save_replay_buffer(folder / "replay_buffer.pkl")
 

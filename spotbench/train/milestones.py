@@ -28,7 +28,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from spotbench.fileio import write_json
 from spotbench.machine import cpu_record
-from spotbench.train.rundir import MODEL_FILE, NORMALIZER_FILE, RunDir
+from spotbench.train.policies import save_policy
+from spotbench.train.rundir import RunDir
 
 if TYPE_CHECKING:
     from spotbench.train.curve import LearningCurve
@@ -80,10 +81,7 @@ class MilestoneSaver(BaseCallback):
         tmp = final.parent / f".{steps}.{os.getpid()}.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
-        self.model.save(tmp / MODEL_FILE)
-        normalizer = self.model.get_vec_normalize_env()
-        if normalizer is not None:
-            normalizer.save(str(tmp / NORMALIZER_FILE))
+        save_policy(self.model, tmp)
         write_json(
             tmp / "config.json", {**self.spec.record(), "total_steps": steps, "milestone_of": self.spec.total_steps}
         )

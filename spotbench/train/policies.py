@@ -43,6 +43,15 @@ def load_policy(run_dir: Path) -> Policy:
     return policy_from_model(model, normalizer)
 
 
+def save_policy(model: BaseAlgorithm, folder: Path) -> None:
+    """The model and, where it trains with one, its observation filter into `folder`: what
+    load_model reads back (a run's final policy, a checkpoint's, a milestone's)."""
+    model.save(Path(folder) / MODEL_FILE)
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.save(str(Path(folder) / NORMALIZER_FILE))
+
+
 def load_model(run_dir: Path) -> tuple[BaseAlgorithm, VecNormalize | None, dict]:
     """The final model of a finished run directory, its observation filter (None without one)
     and its config.json."""

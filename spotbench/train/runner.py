@@ -27,7 +27,7 @@ from spotbench.train.builders import build, load_checkpoint, training_env
 from spotbench.train.curve import LearningCurve
 from spotbench.train.hyperparams import ARSParams, SACParams
 from spotbench.train.milestones import MilestoneSaver
-from spotbench.train.policies import MODEL_FILE, NORMALIZER_FILE
+from spotbench.train.policies import save_policy
 from spotbench.train.rundir import RunDir
 from spotbench.train.spec import RESUME_KEYS, TrainSpec, ars_update_cost, json_round_trip
 
@@ -222,9 +222,6 @@ def _learn(
 def _finalize(run: RunDir, model: BaseAlgorithm, curve: LearningCurve) -> None:
     """The final model (and observation filter) beside the checkpoint, then status finished with
     the run's wall time and this CPU (the report's cost section reads both)."""
-    model.save(run.path / MODEL_FILE)
-    normalizer = model.get_vec_normalize_env()
-    if normalizer is not None:
-        normalizer.save(str(run.path / NORMALIZER_FILE))
+    save_policy(model, run.path)
     status = {"state": "finished", "env_steps": int(model.num_timesteps), "wall_s": curve.wall(), "cpu": cpu_record()}
     write_json(run.status, status)
