@@ -12,6 +12,8 @@ adds '-steer' ('flat-no-contact-steer'). An evaluation condition adds the physic
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 TERRAINS = ("flat", "rough")
 SENSING = ("contact", "no-contact")
 STEER = "steer"
@@ -68,15 +70,28 @@ def condition_name(terrain: str, sensing: str, randomize: bool, steer: bool = Fa
     return f"{scenario_name(terrain, sensing, steer)}-{'randomized' if randomize else 'nominal'}"
 
 
-def evaluation_conditions(scenario: str) -> tuple[tuple, ...]:
-    """(terrain, sensing, randomize) of each condition a study evaluates a policy of `scenario`
-    in: its own terrain randomized and nominal, and the other terrain randomized (Figure 5). For a
-    steering scenario each tuple has a fourth value, True, so that condition_name(*condition)
-    keeps the '-steer' (a caller that unpacks three values must handle steering first)."""
+class Condition(NamedTuple):
+    """One condition a policy is evaluated in: a terrain, a sensing, nominal or randomized
+    physics, and whether the environment asks for commands (kept so that a steering policy is
+    evaluated in an environment that gives it its command)."""
+
+    terrain: str
+    sensing: str
+    randomize: bool
+    steer: bool = False
+
+    @property
+    def name(self) -> str:
+        """condition_name of this condition, the stem of its evaluation file."""
+        return condition_name(self.terrain, self.sensing, self.randomize, self.steer)
+
+
+def evaluation_conditions(scenario: str) -> tuple[Condition, ...]:
+    """Each condition a study evaluates a policy of `scenario` in: its own terrain randomized and
+    nominal, and the other terrain randomized (Figure 5); a steering scenario's keep its steer."""
     terrain, sensing, steer = scenario_parts(scenario)
-    tail = (True,) if steer else ()
     return (
-        (terrain, sensing, True, *tail),
-        (terrain, sensing, False, *tail),
-        (other_terrain(terrain), sensing, True, *tail),
+        Condition(terrain, sensing, True, steer),
+        Condition(terrain, sensing, False, steer),
+        Condition(other_terrain(terrain), sensing, True, steer),
     )

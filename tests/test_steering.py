@@ -53,13 +53,14 @@ def test_steering_scenarios_are_named_parsed_and_configured():
             parse_scenario(bad)
     assert other_terrain("flat") == "rough" and other_terrain("flat-contact-steer") == "rough-contact-steer"
     assert condition_name("rough", "contact", False, steer=True) == "rough-contact-steer-nominal"
-    conditions = [condition_name(*c) for c in evaluation_conditions("flat-no-contact-steer")]
+    conditions = [c.name for c in evaluation_conditions("flat-no-contact-steer")]
     assert conditions == [
         "flat-no-contact-steer-randomized",
         "flat-no-contact-steer-nominal",
         "rough-no-contact-steer-randomized",
     ]
-    assert evaluation_conditions("flat-contact")[2] == ("rough", "contact", True)  # the paper's: unchanged
+    assert evaluation_conditions("flat-contact")[2] == ("rough", "contact", True, False)  # the paper's: unchanged
+    assert evaluation_conditions("flat-contact")[2].name == "rough-contact-randomized"
     names = ["rough-contact-steer", "rough-no-contact", "flat-contact-steer", "flat-contact"]
     assert sorted(names, key=paper_order) == [
         "flat-contact",

@@ -96,7 +96,7 @@ def _episodes(data: StudyData) -> str:
 def _evaluated_terrains(data: StudyData) -> set[str]:
     from spotbench.scenarios import evaluation_conditions
 
-    return {terrain for sc in data.scenarios for terrain, _, _ in evaluation_conditions(sc)}
+    return {c.terrain for sc in data.scenarios for c in evaluation_conditions(sc)}
 
 
 def _curve_return(data: StudyData) -> str:

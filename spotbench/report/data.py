@@ -302,7 +302,7 @@ def _tracking(folder: Path, scenario: str) -> Tracking | None:
 
 
 def _evals(folder: Path, scenario: str) -> dict[str, Summary]:
-    paths = {c: folder / "eval" / f"{c}.json" for c in (condition_name(*t) for t in evaluation_conditions(scenario))}
+    paths = {c.name: folder / "eval" / f"{c.name}.json" for c in evaluation_conditions(scenario)}
     return {c: _summary(p) for c, p in paths.items() if p.exists()}
 
 

@@ -160,7 +160,7 @@ def _terrains(spec: StudySpec) -> list[str]:
     from spotbench.scenarios import TERRAINS, evaluation_conditions, is_steering
 
     paper = [sc for sc in spec.scenarios if not is_steering(sc)]
-    used = {terrain for sc in paper for terrain, _, _ in evaluation_conditions(sc)}
+    used = {c.terrain for sc in paper for c in evaluation_conditions(sc)}
     return [t for t in TERRAINS if t in used]
 
 

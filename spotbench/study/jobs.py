@@ -81,8 +81,8 @@ def conditions_for(scenario: str, episodes_on: Callable[[str], int]) -> tuple[Ev
     if is_steering(scenario):
         return ()
     return tuple(
-        EvalCondition(terrain, sensing, randomize, episodes_on(terrain))
-        for terrain, sensing, randomize in evaluation_conditions(scenario)
+        EvalCondition(c.terrain, c.sensing, c.randomize, episodes_on(c.terrain))
+        for c in evaluation_conditions(scenario)
     )
 
 
