@@ -240,6 +240,28 @@ def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
     assert estimated_s(job, rates) < 0.3 * whole  # a quarter of the training left
 
 
+def test_the_plan_says_when_the_studys_own_finished_runs_took_far_from_what_it_plans(tmp_path):
+    """A finished run's status.json records how long it trained on which CPU: where the rates
+    plan far less than this CPU's finished runs took, the plan says by how much; runs of another
+    CPU say nothing about this one's rates."""
+    from spotbench.study.estimate import Rates, format_plan
+
+    spec = make_spec("quick", **dict(TINY, algos=("ars",), seeds=1))
+    study = run_study(spec, tmp_path / "study", progress=False)
+    jobs = plan(spec, study)
+    took = json.loads((study / "runs/ars/flat-contact/seed0/status.json").read_text())["wall_s"]
+    this = cpu_record()
+    instant = Rates("m", "s", {"ars": {1: 1e9}}, {"flat": 1e9, "rough": 1e9}, cpu=this)
+    (note,) = [
+        line for line in format_plan(spec, jobs, study, instant, 2, 2, cpu=this).splitlines() if "status.json" in line
+    ]
+    assert note.startswith("note: this study's 1 finished ars run on this CPU trained in ")
+    ratio = float(note.split(": ")[-1].split(" times the plan")[0])
+    assert ratio > 1000 and took > 0  # a run of seconds, planned at a billion env steps a second
+    other = {"model": "Some Other CPU", "flags": ["avx2"]}
+    assert "status.json" not in format_plan(spec, jobs, study, instant, 2, 2, cpu=other)
+
+
 def test_a_plan_takes_this_cpus_rates_else_those_of_a_cpu_of_its_kind_and_record_keeps_the_others(tmp_path):
     """rates.json holds one measurement per CPU; `--record` on a second CPU adds its own, on the
     same CPU replaces it, and a CPU never measured gets the rates of one with its features."""

@@ -121,6 +121,8 @@ class JobCost:
     eval_steps: int
     wall_s: float
     """On the job's own cores (job.cpus)."""
+    train_wall_s: float = 0.0
+    """Of wall_s, the training and its learning curve: what a finished run's status.json records."""
 
     @property
     def core_s(self) -> float:
@@ -133,14 +135,21 @@ def job_cost(job: Job, rates: Rates) -> JobCost:
     final = [(c.terrain, c.episodes * episode) for c in job.conditions]
     final += [(own, job.tracking * len(TRACKING_COMMANDS) * episode)] if job.tracking else []
     if job.algo == "open-loop":
-        evals, train_s = final, 0.0
+        evals, train_s, curve = final, 0.0, []
     else:
         curve_points = math.ceil(job.steps / job.eval_every) + 1
         evals = final * (1 + len(job.milestones))  # each milestone's policy meets the final conditions
-        evals += [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
+        curve = [(own, (curve_points + 1) * job.curve_episodes * episode)]  # +1: the open-loop baseline
         train_s = job.steps * rates.train_core_s_per_step(job.algo, job.workers) / job.cpus
+    curve_s = sum(n / rates.evaluation[terrain] for terrain, n in curve)
     eval_s = sum(n / rates.evaluation[terrain] for terrain, n in evals)
-    return JobCost(job, job.steps if job.algo != "open-loop" else 0, sum(n for _, n in evals), train_s + eval_s)
+    return JobCost(
+        job,
+        job.steps if job.algo != "open-loop" else 0,
+        sum(n for _, n in [*evals, *curve]),
+        train_s + curve_s + eval_s,
+        train_s + curve_s,
+    )
 
 
 def pool_wall_s(costs: Sequence[JobCost], slots: int) -> float:
@@ -295,7 +304,46 @@ def format_plan(
         longest = max(costs, key=lambda c: c.wall_s)
         lines.append(f"  (never less than the longest job, {longest.job.label}: {duration(longest.wall_s)})")
     lines.append(f"rates: {rates.source}; measured on {rates.machine}")
-    return "\n".join(lines + machine_notes(spec, algos, rates, cpu or cpu_record()))
+    cpu = cpu or cpu_record()
+    return "\n".join(lines + machine_notes(spec, algos, rates, cpu) + observed_notes(jobs, rates, cpu))
+
+
+OBSERVED_TOLERANCE = 1.25
+"""How far (as a ratio, either way) the study's own finished runs on this CPU may have taken from
+what the rates plan before the plan says so."""
+
+
+def observed_notes(jobs: Sequence[Job], rates: Rates, cpu: dict[str, Any]) -> list[str]:
+    """What the study's finished runs on this CPU took against what the rates plan for them, per
+    algorithm, where the two differ by more than OBSERVED_TOLERANCE: a benchmark's short run can
+    miss what a long one meets (a slower host of the same model, work beside it), and the plan's
+    reader should see the difference before trusting its times. The runs' own times are their
+    status.json's wall_s (training and learning curve); the plan is not changed by them, so that
+    it stays a function of the committed rates."""
+    from spotbench.train.rundir import RunDir
+
+    notes = []
+    for algo in dict.fromkeys(job.algo for job in jobs if job.algo != "open-loop"):
+        took, planned = [], []
+        for job in jobs:
+            run = RunDir(job.out_dir)
+            if job.algo != algo or run.state() != "finished":
+                continue
+            record = read_json(run.status)
+            if same_cpu(record.get("cpu"), cpu) and isinstance(record.get("wall_s"), int | float):
+                took.append(float(record["wall_s"]))
+                planned.append(job_cost(job, rates).train_wall_s)
+        if not took or not sum(planned):
+            continue
+        ratio = sum(took) / sum(planned)
+        if max(ratio, 1 / ratio) > OBSERVED_TOLERANCE:
+            notes.append(
+                f"note: this study's {_count(len(took), f'finished {algo} run')} on this CPU trained in "
+                f"{duration(sum(took) / len(took))} each on average (their status.json), where these rates plan "
+                f"{duration(sum(planned) / len(planned))}: {ratio:.2f} times the plan, and the times above may be off "
+                "by as much"
+            )
+    return notes
 
 
 def machine_notes(spec: StudySpec, algos: Sequence[str], rates: Rates, cpu: dict[str, Any]) -> list[str]:
