@@ -33,12 +33,16 @@ from spotbench.machine import cpu_record, describe, machine_line
 from spotbench.study.estimate import RATES_FILE, record_rates
 from spotbench.train.runner import train
 
-RUNS = {"ars": (128_000, {}), "ppo": (16_384, {}), "sac": (3_000, {"learning_starts": 100})}
-"""Per algorithm: the env steps timed and the hyperparameter overrides."""
+RUNS = {"ars": (128_000, {}), "ppo": (16_384, {}), "sac": (3_000, {"learning_starts": 100, "actor_delay": 100})}
+"""Per algorithm: the env steps timed and the hyperparameter overrides. SAC's actor starts
+learning after 100 updates, not 10,000 (SACParams.actor_delay), so that the 3,000 steps time the
+update that a run makes for all but its first 10,000 steps, the critic's and the actor's: the
+critic's alone is cheaper (a 300 k steering run's first 15 k steps, 10 k of them critic-only
+updates, took 251 s; its next 15 k, 296 s)."""
 SMOKE = {
     "ars": (400, {"n_delta": 2, "n_top": 1}),
     "ppo": (512, {"rollout_length": 256, "batch_size": 64}),
-    "sac": (200, {"learning_starts": 100, "buffer_size": 1000}),
+    "sac": (200, {"learning_starts": 100, "buffer_size": 1000, "actor_delay": 50}),
 }
 SMOKE_HORIZON = 50
 """--smoke: 50-step episodes, so that an ARS update takes 2 x 2 x 50 steps."""
