@@ -322,25 +322,23 @@ def observed_notes(jobs: Sequence[Job], rates: Rates, cpu: dict[str, Any]) -> li
     it stays a function of the committed rates."""
     from spotbench.train.rundir import RunDir
 
-    notes = []
-    for algo in dict.fromkeys(job.algo for job in jobs if job.algo != "open-loop"):
-        took, planned = [], []
-        for job in jobs:
-            run = RunDir(job.out_dir)
-            if job.algo != algo or run.state() != "finished":
-                continue
-            record = read_json(run.status)
-            if same_cpu(record.get("cpu"), cpu) and isinstance(record.get("wall_s"), int | float):
-                took.append(float(record["wall_s"]))
-                planned.append(job_cost(job, rates).train_wall_s)
-        if not took or not sum(planned):
+    took: dict[str, list[tuple[float, float]]] = {}  # algorithm -> [(wall_s, planned s)] of its finished runs
+    for job in jobs:
+        run = RunDir(job.out_dir)
+        if job.algo == "open-loop" or run.state() != "finished":
             continue
-        ratio = sum(took) / sum(planned)
-        if max(ratio, 1 / ratio) > OBSERVED_TOLERANCE:
+        record = read_json(run.status)
+        if same_cpu(record.get("cpu"), cpu) and isinstance(record.get("wall_s"), int | float):
+            took.setdefault(job.algo, []).append((float(record["wall_s"]), job_cost(job, rates).train_wall_s))
+    notes = []
+    for algo, pairs in took.items():
+        wall, planned = sum(w for w, _ in pairs), sum(p for _, p in pairs)
+        ratio = wall / planned if planned else 0.0
+        if ratio and max(ratio, 1 / ratio) > OBSERVED_TOLERANCE:
             notes.append(
-                f"note: this study's {_count(len(took), f'finished {algo} run')} on this CPU trained in "
-                f"{duration(sum(took) / len(took))} each on average (their status.json), where these rates plan "
-                f"{duration(sum(planned) / len(planned))}: {ratio:.2f} times the plan, and the times above may be off "
+                f"note: this study's {_count(len(pairs), f'finished {algo} run')} on this CPU trained in "
+                f"{duration(wall / len(pairs))} each on average (their status.json), where these rates plan "
+                f"{duration(planned / len(pairs))}: {ratio:.2f} times the plan, and the times above may be off "
                 "by as much"
             )
     return notes
