@@ -22,8 +22,8 @@ from spotbench.errors import UsageError
 from spotbench.interrupt import descendants
 from spotbench.machine import cpu_record, describe
 from spotbench.report.build import write_report
-from spotbench.study.deadline import Deadline, estimated_s, left_to_train
-from spotbench.study.estimate import load_rates
+from spotbench.study.deadline import Deadline, estimated_s
+from spotbench.study.estimate import left_to_train, load_rates
 from spotbench.study.executor import LocalExecutor
 from spotbench.study.runner import plan, run_study, unfinished
 from spotbench.study.spec import PRESETS, make_spec
@@ -230,14 +230,28 @@ def test_parallel_one_trains_one_run_at_a_time_within_a_stretch(tmp_path, capsys
 
 
 def test_a_resumed_run_is_costed_by_the_steps_it_has_left(tmp_path):
+    """Both where a stretch decides what to start (--stop-after) and in the dry run's table, which
+    also names the runs it resumes."""
+    from spotbench.study.estimate import format_plan
+
     spec = make_spec("quick", **dict(TINY, algos=("sac",), seeds=1, steps=300_000))
-    (job,) = [job for job in plan(spec, tmp_path / "study") if job.algo == "sac"]
+    jobs = plan(spec, tmp_path / "study")
+    (job,) = [job for job in jobs if job.algo == "sac"]
     rates = load_rates()
     whole = estimated_s(job, rates)
+    before = format_plan(spec, jobs, tmp_path / "study", rates, 2, 2)
     (job.out_dir / "checkpoint").mkdir(parents=True)
     (job.out_dir / "checkpoint" / "state.json").write_text(json.dumps({"env_steps": 225_000, "wall_s": 1.0}))
     assert left_to_train(job).steps == 75_000
     assert estimated_s(job, rates) < 0.3 * whole  # a quarter of the training left
+    after = format_plan(spec, jobs, tmp_path / "study", rates, 2, 2)
+    assert "resuming" not in before
+    assert (
+        "resuming from their checkpoints, counted by the env steps they have left: sac flat-contact seed 0 at 225,000"
+        in after
+    )
+    (total,) = [line for line in after.splitlines() if line.startswith("total")]
+    assert total.split()[2] == "75,000"
 
 
 def test_the_plan_says_when_the_studys_own_finished_runs_took_far_from_what_it_plans(tmp_path):

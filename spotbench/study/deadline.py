@@ -11,14 +11,12 @@ is slower) is stopped as Ctrl-C stops it and resumes from its last checkpoint ne
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from spotbench.study.estimate import Rates, job_cost, load_rates
+from spotbench.study.estimate import Rates, job_cost, left_to_train, load_rates
 from spotbench.study.jobs import Job, is_done
 
 
@@ -36,16 +34,6 @@ class Deadline:
     def fits(self, job: Job) -> bool:
         """Whether to start the job now: done already (it only checks its files), or its estimate fits."""
         return is_done(job) or self.cost_s(job) <= self.remaining_s()
-
-
-def left_to_train(job: Job) -> Job:
-    """The job as far as cost goes: a run with a checkpoint has only its remaining env steps left
-    (an unreadable checkpoint counts as none: the run starts again)."""
-    try:
-        done = int(json.loads((job.out_dir / "checkpoint" / "state.json").read_text())["env_steps"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return job
-    return dataclasses.replace(job, steps=max(0, job.steps - done))
 
 
 def estimated_s(job: Job, rates: Rates) -> float:

@@ -15,6 +15,8 @@ Wall time assumes the jobs pack the cores perfectly and is never less than the l
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -129,6 +131,16 @@ class JobCost:
         return self.wall_s * self.job.cpus
 
 
+def left_to_train(job: Job) -> Job:
+    """The job as far as cost goes: a run with a checkpoint has only its remaining env steps left
+    (an unreadable checkpoint counts as none: the run starts again)."""
+    try:
+        done = int(json.loads((job.out_dir / "checkpoint" / "state.json").read_text())["env_steps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return job
+    return dataclasses.replace(job, steps=max(0, job.steps - done))
+
+
 def job_cost(job: Job, rates: Rates) -> JobCost:
     episode = job.horizon
     own = parse_scenario(job.scenario)[0]
@@ -224,7 +236,7 @@ def format_plan(
     executor's jobs at a time; `only`, the algorithms selected to run now (study --only); `cpu`,
     this machine's CPU (default: spotbench.machine.cpu_record())."""
     todo = [job for job in jobs if not is_done(job)]
-    costs = [job_cost(job, rates) for job in todo]
+    costs = [job_cost(left_to_train(job), rates) for job in todo]
     runs = [job for job in jobs if job.algo != "open-loop"]
     algos = [a for a in spec.algos if only is None or a in only]
     lines = [
@@ -255,6 +267,14 @@ def format_plan(
         )
         shared = "; finished runs exported pickle-free, their pickles deleted (shareable)" if spec.shareable else ""
         lines.append(table1 + shared)
+    resumed = [
+        (job, job.steps - cost.job.steps) for job, cost in zip(todo, costs, strict=True) if cost.job.steps < job.steps
+    ]
+    if resumed:
+        lines.append(
+            "resuming from their checkpoints, counted by the env steps they have left: "
+            + ", ".join(f"{job.label} at {done:,}" for job, done in resumed)
+        )
     lines += ["", f"{'job':36} {'runs':>4} {'CPUs':>4} {'each':>10}"]
     groups: dict[tuple[str, str], list[JobCost]] = {}
     for cost in costs:
