@@ -38,6 +38,20 @@ def _cli(capsys, *args: str) -> str:
     return capsys.readouterr().out
 
 
+@pytest.mark.parametrize("name", ["verdict-study", "budget-study", "steer-study"])
+def test_each_committed_study_is_its_preset_so_that_the_same_command_resumes_it(name, tmp_path):
+    """The budget and steer presets are derived from the verdict one: each must still be, field for
+    field, the spec its committed study.json records, or `study --preset P --out docs/P-study` on
+    another machine would refuse (or, worse, plan) another study."""
+    record = json.loads((DOCS / name / "study.json").read_text())
+    study = tmp_path / name
+    study.mkdir()
+    shutil.copy(DOCS / name / "study.json", study / "study.json")
+    spec = load_spec(study)
+    assert json.loads(json.dumps(spec.as_dict())) == record
+    assert spec == PRESETS[spec.preset] and check_spec(PRESETS[spec.preset], study)
+
+
 @pytest.mark.parametrize("name", ["quick-study", "verdict-study"])
 def test_a_study_json_without_an_engine_is_pybullet_and_plans_the_same_jobs(name, tmp_path):
     record = json.loads((DOCS / name / "study.json").read_text())
@@ -48,10 +62,6 @@ def test_a_study_json_without_an_engine_is_pybullet_and_plans_the_same_jobs(name
     spec = load_spec(study)
     assert spec.engine == "pybullet"
     assert "engine" not in spec.as_dict()  # a PyBullet spec is recorded as before: no new key
-    preset = PRESETS[spec.preset]
-    if name == "verdict-study":
-        assert json.loads(json.dumps(spec.as_dict())) == record
-        assert spec == preset and check_spec(preset, study)  # `study --preset verdict` resumes it
     jobs = plan(spec, study)
     assert jobs == plan(make_spec(spec.preset, **{k: getattr(spec, k) for k in ("algos", "steps", "seeds")}), study)
     assert {job.engine for job in jobs} == {"pybullet"}

@@ -235,6 +235,28 @@ class StudySpec:
             raise UsageError(f"{source} is not a valid study spec: {exc}") from None
 
 
+_VERDICT = StudySpec(
+    preset="verdict",
+    algos=ALGORITHMS,
+    terrains=TERRAINS,
+    sensing=SENSING,
+    scenario_list=VERDICT_SCENARIOS,
+    seeds=5,
+    steps=300_000,
+    horizon=500,
+    eval_points=20,
+    curve_episodes=10,
+    curve_episodes_by_terrain={"rough": 20},
+    final_episodes=20,
+    final_episodes_by_terrain={"rough": 80},
+    workers=1,
+    hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
+    shareable=True,
+)
+"""The verdict study (docs/verdict-study). The budget and steer presets are variations of it, so
+that they share its trainer settings and evaluation protocol by construction (the budget issue's
+"the verdict preset's trainer settings, and its evaluation protocol")."""
+
 PRESETS: dict[str, StudySpec] = {
     "paper": StudySpec(
         preset="paper",
@@ -261,58 +283,27 @@ PRESETS: dict[str, StudySpec] = {
         final_episodes=10,
         workers=1,
     ),
-    "verdict": StudySpec(
-        preset="verdict",
-        algos=ALGORITHMS,
-        terrains=TERRAINS,
-        sensing=SENSING,
-        scenario_list=VERDICT_SCENARIOS,
-        seeds=5,
-        steps=300_000,
-        horizon=500,
-        eval_points=20,
-        curve_episodes=10,
-        curve_episodes_by_terrain={"rough": 20},
-        final_episodes=20,
-        final_episodes_by_terrain={"rough": 80},
-        workers=1,
-        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
-        shareable=True,
-    ),
-    "budget": StudySpec(
+    "verdict": _VERDICT,
+    "budget": replace(
+        _VERDICT,
         preset="budget",
         algos=("ars", "ppo"),
         terrains=("flat",),
         sensing=("contact",),
         scenario_list=("flat-contact",),
-        seeds=5,
         steps=PAPER_TOTAL_STEPS,
-        horizon=500,
         eval_points=80,
-        curve_episodes=10,
-        curve_episodes_by_terrain={"rough": 20},
-        final_episodes=20,
-        final_episodes_by_terrain={"rough": 80},
-        workers=1,
-        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
-        shareable=True,
         milestones=BUDGET_MILESTONES,
     ),
-    "steer": StudySpec(
+    "steer": replace(
+        _VERDICT,
         preset="steer",
-        algos=ALGORITHMS,
         terrains=("flat",),
         sensing=("no-contact",),
         scenario_list=("flat-no-contact-steer",),
-        seeds=5,
         steps=STEER_STEPS,
-        horizon=500,
-        eval_points=20,
-        curve_episodes=10,
-        final_episodes=20,
-        workers=1,
-        hyperparams={"sac": {"precision": VERDICT_SAC_PRECISION}},
-        shareable=True,
+        curve_episodes_by_terrain={},  # flat only: the verdict preset's rough-ground counts are not read
+        final_episodes_by_terrain={},
     ),
 }
 
